@@ -1,0 +1,303 @@
+//! The operator set of the symbolic network: the single definition of its semantics.
+//!
+//! Training (csp-train's candle twins of these functions), export (csp-export's interval
+//! arithmetic and printers) and deployment (this crate's evaluators) all use, or are tested
+//! against, the functions and constants in this module. The operators are the *regularized*
+//! ones of the CSP paper (appendix B.1): clamps keep every value finite for finite inputs, and
+//! the penalty terms below push training away from the region where a clamp binds.
+//!
+//! | op | arity | forward | penalty |
+//! |---|---|---|---|
+//! | mul | 2 | clamp(a,-100,100) * clamp(b,-100,100) | sum of max(x-100,0) + max(-100-x,0) |
+//! | div | 2 | 0 if b < 0.01 else a/b | max(0.01 - b, 0) |
+//! | sin | 1 | sin(x) | 0 |
+//! | cos | 1 | cos(x) | 0 |
+//! | exp | 1 | exp(clamp(x,-10,4)) | max(x-4,0) + max(-10-x,0) |
+//! | log | 1 | ln(max(x,0.001)) | max(0.001-x,0) |
+//! | id  | 1 | x | 0 |
+//! | cond| 3 | sigmoid(a)*b + (1-sigmoid(a))*c | 0 |
+//!
+//! NaN semantics: every clamp here is written so that a NaN input stays NaN (`f64::clamp`
+//! would too, but `max`/`min` would silently replace it). A controller can therefore detect a
+//! NaN observation from a NaN action. `div` compares `b < 0.01`, which is false for NaN, so a NaN
+//! denominator gives NaN.
+//!
+//! Finiteness: for finite inputs `mul`, `exp`, `log`, `sin`, `cos`, `cond` are always finite;
+//! `div` is finite unless `|a| > 0.01 * f64::MAX` (or `f32::MAX` in f32). Linear combinations in
+//! the network can overflow only for inputs of that magnitude too.
+
+use core::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Magnitude at which `mul` clamps each factor.
+pub const MUL_CLAMP: f64 = 100.0;
+/// `div` returns 0 when its denominator is below this.
+pub const DIV_MIN_DENOMINATOR: f64 = 0.01;
+/// Lower clamp of the exponent of `exp`.
+pub const EXP_MIN: f64 = -10.0;
+/// Upper clamp of the exponent of `exp`.
+pub const EXP_MAX: f64 = 4.0;
+/// `log` reads `max(x, LOG_MIN)`.
+pub const LOG_MIN: f64 = 0.001;
+
+/// The float types the evaluators work in (`f32` for microcontrollers, `f64` for reference).
+pub trait Real:
+    Copy
+    + PartialOrd
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + core::fmt::Debug
+    + Send
+    + Sync
+    + 'static
+{
+    const ZERO: Self;
+    const ONE: Self;
+    fn from_f64(v: f64) -> Self;
+    fn to_f64(self) -> f64;
+    fn sin(self) -> Self;
+    fn cos(self) -> Self;
+    fn exp(self) -> Self;
+    fn ln(self) -> Self;
+    fn tanh(self) -> Self;
+    fn is_finite(self) -> bool;
+}
+
+macro_rules! impl_real {
+    ($t:ty, $sin:path, $cos:path, $exp:path, $ln:path, $tanh:path) => {
+        impl Real for $t {
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            #[inline(always)]
+            fn from_f64(v: f64) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline(always)]
+            fn sin(self) -> Self {
+                $sin(self)
+            }
+            #[inline(always)]
+            fn cos(self) -> Self {
+                $cos(self)
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                $exp(self)
+            }
+            #[inline(always)]
+            fn ln(self) -> Self {
+                $ln(self)
+            }
+            #[inline(always)]
+            fn tanh(self) -> Self {
+                $tanh(self)
+            }
+            #[inline(always)]
+            fn is_finite(self) -> bool {
+                <$t>::is_finite(self)
+            }
+        }
+    };
+}
+impl_real!(f64, libm::sin, libm::cos, libm::exp, libm::log, libm::tanh);
+impl_real!(f32, libm::sinf, libm::cosf, libm::expf, libm::logf, libm::tanhf);
+
+/// `x` limited to `[lo, hi]`; NaN stays NaN.
+#[inline(always)]
+pub fn clamp<T: Real>(x: T, lo: T, hi: T) -> T {
+    if x < lo {
+        lo
+    } else if x > hi {
+        hi
+    } else {
+        x
+    }
+}
+
+/// Regularized multiplication: each factor clamped to `[-100, 100]`.
+#[inline(always)]
+pub fn mul<T: Real>(a: T, b: T) -> T {
+    let c = T::from_f64(MUL_CLAMP);
+    clamp(a, -c, c) * clamp(b, -c, c)
+}
+
+/// Regularized division: 0 when the denominator is below 0.01 (negative ones included).
+#[inline(always)]
+pub fn div<T: Real>(a: T, b: T) -> T {
+    if b < T::from_f64(DIV_MIN_DENOMINATOR) {
+        T::ZERO
+    } else {
+        a / b
+    }
+}
+
+/// Regularized exponential: the exponent clamped to `[-10, 4]`.
+#[inline(always)]
+pub fn exp<T: Real>(x: T) -> T {
+    clamp(x, T::from_f64(EXP_MIN), T::from_f64(EXP_MAX)).exp()
+}
+
+/// Regularized logarithm: `ln(max(x, 0.001))`.
+#[inline(always)]
+pub fn log<T: Real>(x: T) -> T {
+    let lo = T::from_f64(LOG_MIN);
+    (if x < lo { lo } else { x }).ln()
+}
+
+/// The logistic function `1 / (1 + e^-x)`.
+#[inline(always)]
+pub fn sigmoid<T: Real>(x: T) -> T {
+    T::ONE / (T::ONE + (-x).exp())
+}
+
+/// The condition operator: a sigmoid blend `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
+#[inline(always)]
+pub fn cond<T: Real>(a: T, b: T, c: T) -> T {
+    let s = sigmoid(a);
+    s * b + (T::ONE - s) * c
+}
+
+/// One operator of the symbolic network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Op {
+    Mul,
+    Div,
+    Sin,
+    Cos,
+    Exp,
+    Log,
+    /// Identity: only in the optional plain (non-dense) structure.
+    Id,
+    Cond,
+}
+
+impl Op {
+    /// Every operator, in table order.
+    pub const ALL: [Op; 8] = [
+        Op::Mul,
+        Op::Div,
+        Op::Sin,
+        Op::Cos,
+        Op::Exp,
+        Op::Log,
+        Op::Id,
+        Op::Cond,
+    ];
+
+    /// Number of inputs the operator reads.
+    pub const fn arity(self) -> usize {
+        match self {
+            Op::Mul | Op::Div => 2,
+            Op::Sin | Op::Cos | Op::Exp | Op::Log | Op::Id => 1,
+            Op::Cond => 3,
+        }
+    }
+
+    /// The operator's name, as written in the text format and in architecture descriptions.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Op::Mul => "mul",
+            Op::Div => "div",
+            Op::Sin => "sin",
+            Op::Cos => "cos",
+            Op::Exp => "exp",
+            Op::Log => "log",
+            Op::Id => "id",
+            Op::Cond => "cond",
+        }
+    }
+
+    /// The operator with this name, if any.
+    pub fn from_name(name: &str) -> Option<Op> {
+        Op::ALL.into_iter().find(|op| op.name() == name)
+    }
+
+    /// Applies the operator to `args` (exactly `arity()` values; extra ones are ignored).
+    ///
+    /// # Panics
+    /// If `args` holds fewer than `arity()` values.
+    #[inline(always)]
+    pub fn apply<T: Real>(self, args: &[T]) -> T {
+        match self {
+            Op::Mul => mul(args[0], args[1]),
+            Op::Div => div(args[0], args[1]),
+            Op::Sin => args[0].sin(),
+            Op::Cos => args[0].cos(),
+            Op::Exp => exp(args[0]),
+            Op::Log => log(args[0]),
+            Op::Id => args[0],
+            Op::Cond => cond(args[0], args[1], args[2]),
+        }
+    }
+
+    /// The training penalty on this operator's inputs (zero where no clamp binds).
+    pub fn penalty(self, args: &[f64]) -> f64 {
+        let relu = |v: f64| if v > 0.0 { v } else { 0.0 };
+        match self {
+            Op::Mul => args[..2]
+                .iter()
+                .map(|&x| relu(x - MUL_CLAMP) + relu(-MUL_CLAMP - x))
+                .sum(),
+            Op::Div => relu(DIV_MIN_DENOMINATOR - args[1]),
+            Op::Exp => relu(args[0] - EXP_MAX) + relu(EXP_MIN - args[0]),
+            Op::Log => relu(LOG_MIN - args[0]),
+            Op::Sin | Op::Cos | Op::Id | Op::Cond => 0.0,
+        }
+    }
+}
+
+impl core::fmt::Display for Op {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clamps_bind_where_the_paper_says() {
+        assert_eq!(mul(200.0, 0.5), 50.0);
+        assert_eq!(mul(-300.0f64, -300.0), 10_000.0);
+        assert_eq!(div(1.0, 0.005), 0.0);
+        assert_eq!(div(1.0, -2.0), 0.0);
+        assert_eq!(div(1.0, 0.01), 100.0);
+        assert_eq!(exp(10.0f64), libm::exp(4.0));
+        assert_eq!(exp(-50.0f64), libm::exp(-10.0));
+        assert_eq!(log(-1.0f64), libm::log(0.001));
+        assert_eq!(cond(0.0, 2.0, 4.0), 3.0);
+    }
+
+    #[test]
+    fn nan_propagates_through_every_operator() {
+        for op in Op::ALL {
+            let args = [f64::NAN; 3];
+            assert!(op.apply(&args).is_nan(), "{op} swallowed a NaN");
+        }
+    }
+
+    #[test]
+    fn penalties_vanish_inside_the_allowed_region() {
+        assert_eq!(Op::Mul.penalty(&[99.0, -99.0]), 0.0);
+        assert_eq!(Op::Mul.penalty(&[101.0, -102.0]), 3.0);
+        assert_eq!(Op::Div.penalty(&[5.0, 0.0]), 0.01);
+        assert_eq!(Op::Exp.penalty(&[5.0]), 1.0);
+        assert_eq!(Op::Exp.penalty(&[-12.0]), 2.0);
+        assert!((Op::Log.penalty(&[-1.0]) - 1.001).abs() < 1e-12);
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for op in Op::ALL {
+            assert_eq!(Op::from_name(op.name()), Some(op));
+        }
+        assert_eq!(Op::from_name("tan"), None);
+    }
+}
