@@ -68,7 +68,10 @@ pub enum EnvError {
     #[error("unknown task family `{name}`; valid names: {}", FAMILY_NAMES.join(", "))]
     UnknownFamily { name: String },
     #[error("bad task for {family}: {message}")]
-    BadTask { family: &'static str, message: String },
+    BadTask {
+        family: &'static str,
+        message: String,
+    },
     #[error("{0}")]
     Unavailable(String),
 }
@@ -103,4 +106,16 @@ pub trait TaskFamily: Send + Sync {
 
     /// The spec's train and test tasks, deterministic in `seed`.
     fn sample_tasks(&self, seed: u64) -> TaskSet;
+}
+
+pub mod cartpole;
+
+/// The family registered under `name` (one of [`FAMILY_NAMES`]).
+pub fn family(name: &str) -> Result<Box<dyn TaskFamily>, EnvError> {
+    match name {
+        "cartpole-fl-ood" => Ok(Box::new(cartpole::CartpoleFamily)),
+        _ => Err(EnvError::UnknownFamily {
+            name: name.to_string(),
+        }),
+    }
 }

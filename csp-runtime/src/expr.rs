@@ -42,11 +42,9 @@ impl Expr {
         match self {
             Expr::Const(c) => T::from_f64(*c),
             Expr::Var(i) => obs[*i],
-            Expr::Linear { terms, bias } => terms
-                .iter()
-                .fold(T::from_f64(*bias), |acc, (w, e)| {
-                    acc + T::from_f64(*w) * e.eval(obs)
-                }),
+            Expr::Linear { terms, bias } => terms.iter().fold(T::from_f64(*bias), |acc, (w, e)| {
+                acc + T::from_f64(*w) * e.eval(obs)
+            }),
             Expr::Call(op, args) => {
                 let mut vals = [T::ZERO; 3];
                 for (slot, a) in vals.iter_mut().zip(args) {

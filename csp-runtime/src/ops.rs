@@ -106,7 +106,14 @@ macro_rules! impl_real {
     };
 }
 impl_real!(f64, libm::sin, libm::cos, libm::exp, libm::log, libm::tanh);
-impl_real!(f32, libm::sinf, libm::cosf, libm::expf, libm::logf, libm::tanhf);
+impl_real!(
+    f32,
+    libm::sinf,
+    libm::cosf,
+    libm::expf,
+    libm::logf,
+    libm::tanhf
+);
 
 /// `x` limited to `[lo, hi]`; NaN stays NaN.
 #[inline(always)]

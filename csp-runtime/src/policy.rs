@@ -56,7 +56,11 @@ impl Policy {
     /// The action for `obs`, through the tree evaluator (reference semantics).
     pub fn act_reference<T: Real>(&self, obs: &[T], out: &mut [T]) {
         for (i, (e, slot)) in self.actions.iter().zip(out.iter_mut()).enumerate() {
-            *slot = output_transform(e.eval(obs), self.meta.action_low[i], self.meta.action_high[i]);
+            *slot = output_transform(
+                e.eval(obs),
+                self.meta.action_low[i],
+                self.meta.action_high[i],
+            );
         }
     }
 }
