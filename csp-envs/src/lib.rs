@@ -109,6 +109,7 @@ pub trait TaskFamily: Send + Sync {
 }
 
 pub mod cartpole;
+pub mod scene;
 
 /// The family registered under `name` (one of [`FAMILY_NAMES`]).
 pub fn family(name: &str) -> Result<Box<dyn TaskFamily>, EnvError> {
