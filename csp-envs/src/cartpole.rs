@@ -4,6 +4,7 @@
 //! `force_mag ~ U[7.5, 12.5]`, `length ~ U[0.3, 0.7]`; test tasks are out of distribution:
 //! each parameter uniform over the union `[5, 7.5] ∪ [12.5, 15]` and `[0.2, 0.3] ∪ [0.7, 0.8]`.
 
+use crate::scene::{Scene, Shape};
 use crate::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily, TaskSet};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -165,6 +166,54 @@ impl Env for Cartpole {
             reward: 1.0,
             terminated,
             truncated: !terminated && self.steps >= HORIZON,
+        }
+    }
+
+    fn scene(&self) -> Scene {
+        self.draw()
+    }
+}
+
+impl Cartpole {
+    fn draw(&self) -> Scene {
+        let [x, _, theta, _] = self.state;
+        let (cart_w, cart_h, track_y) = (0.5, 0.3, 0.0);
+        let pivot = [x, track_y + cart_h / 2.0];
+        let tip = [
+            pivot[0] + 2.0 * self.task.length * theta.sin(),
+            pivot[1] + 2.0 * self.task.length * theta.cos(),
+        ];
+        Scene {
+            shapes: vec![
+                Shape::Line {
+                    a: [-X_THRESHOLD - 0.3, track_y],
+                    b: [X_THRESHOLD + 0.3, track_y],
+                    width: 0.02,
+                    color: [0, 0, 0],
+                },
+                Shape::Polygon {
+                    points: vec![
+                        [x - cart_w / 2.0, track_y],
+                        [x + cart_w / 2.0, track_y],
+                        [x + cart_w / 2.0, track_y + cart_h],
+                        [x - cart_w / 2.0, track_y + cart_h],
+                    ],
+                    fill: [40, 40, 40],
+                },
+                Shape::Capsule {
+                    a: pivot,
+                    b: tip,
+                    radius: 0.04,
+                    fill: [202, 152, 101],
+                },
+                Shape::Circle {
+                    center: pivot,
+                    radius: 0.05,
+                    fill: [129, 132, 203],
+                },
+            ],
+            view: [-X_THRESHOLD - 0.4, -0.6, X_THRESHOLD + 0.4, 2.2],
+            background: [255, 255, 255],
         }
     }
 }

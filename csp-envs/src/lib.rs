@@ -60,6 +60,9 @@ pub trait Env: Send {
     /// Advances one step with `action` (clipped to the action bounds); writes the next
     /// observation.
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> StepResult;
+
+    /// The current state as 2-D shapes, for drawing rollouts.
+    fn scene(&self) -> scene::Scene;
 }
 
 /// The errors of this crate.
