@@ -1,1 +1,70 @@
-fn main() {}
+//! Project tasks, run as `cargo xtask <command>` (the alias lives in `.cargo/config.toml`).
+//!
+//! Commands:
+//! - `mujoco`: fetch the pinned MuJoCo C library into `target/mujoco/lib` (see [`mujoco`]).
+
+mod mujoco;
+
+use anyhow::{Result, bail};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+const HELP: &str = "\
+cargo xtask <command>
+
+Commands:
+  mujoco [--print-dir]   Fetch MuJoCo 3.17.0 (the C library that csp-envs' `mujoco` feature
+                         links) from PyPI's pinned `mujoco` wheel with `python3 -m pip`, verify
+                         its SHA-256, cache the wheel in ~/.cache/csp (or $CSP_CACHE_DIR) and
+                         install libmujoco.so into target/mujoco/lib. Does nothing when already
+                         installed. Run it before `cargo build/test --features mujoco`.
+                         A MUJOCO_DYNAMIC_LINK_DIR you set to your own MuJoCo 3.17.0 lib/
+                         directory is used instead. --print-dir prints the library directory.
+  help                   This text.
+";
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one level below the repository root")
+        .to_path_buf()
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("mujoco") => {
+            let mut print_dir = false;
+            for a in &args[1..] {
+                match a.as_str() {
+                    "--print-dir" => print_dir = true,
+                    "-h" | "--help" => {
+                        print!("{HELP}");
+                        return Ok(());
+                    }
+                    other => bail!("unknown option `{other}` for `cargo xtask mujoco`\n\n{HELP}"),
+                }
+            }
+            let dir = mujoco::ensure_mujoco(&repo_root())?;
+            if print_dir {
+                println!("{}", dir.display());
+            }
+            Ok(())
+        }
+        None | Some("help" | "-h" | "--help") => {
+            print!("{HELP}");
+            Ok(())
+        }
+        Some(other) => bail!("unknown command `{other}`\n\n{HELP}"),
+    }
+}
