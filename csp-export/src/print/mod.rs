@@ -1,0 +1,242 @@
+//! Printers: one tree, one printer per target.
+//!
+//! Every printer matches exhaustively on [`Expr`] and decides parentheses with the one
+//! [`precedence`] table and the one [`parenthesize`] helper here, so the targets cannot
+//! disagree on how `a - (b + c)` or `w * (x * y)` is grouped. Per-target spellings (function
+//! names, number syntax) are tables keyed by [`Op`] inside each printer.
+//!
+//! - [`rust`]: a `no_std` module (f64 and f32 functions, `libm` only);
+//! - [`latex`]: one equation per action dimension;
+//! - [`text`]: the terminal report (formulas plus paths, operation counts, metadata);
+//! - JSON is csp-runtime's own format (`csp_runtime::json`), not printed here.
+
+pub mod infix;
+pub mod latex;
+pub mod rust;
+pub mod text;
+
+use crate::interval::Interval;
+use csp_runtime::{Expr, Op, Policy};
+
+/// What a printer prints: the policy and the facts of its export.
+#[derive(Clone, Debug)]
+pub struct Document<'a> {
+    pub policy: &'a Policy,
+    /// What the policy is for, e.g. `cartpole-fl-ood, test task 3`.
+    pub title: String,
+    /// One-line facts (task, z, paths, operations, verification), printed as comments.
+    pub facts: Vec<String>,
+    /// The observation box on which the formulas were simplified and verified; a printer
+    /// spells a regularized operator as plain math where its guard cannot bind on it.
+    pub domain: Vec<Interval>,
+}
+
+/// How tightly a printed expression binds, weakest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Prec {
+    /// `a + b`, `a - b`.
+    Sum,
+    /// `a * b`, `w x`, `a / b` (infix targets).
+    Product,
+    /// A leading minus: `-x`, `-0.5 x`.
+    Neg,
+    /// `a^b`.
+    Power,
+    /// Variables, non-negative numbers, calls, anything bracketed.
+    Atom,
+}
+
+/// Target-dependent entries of the precedence table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PrecTable {
+    /// How an exact quotient binds: `Product` for `a / b`, `Atom` for `\frac{a}{b}`.
+    pub quotient: Prec,
+    /// How a number written with an exponent binds: `Atom` for `1e-5`, `Product` for
+    /// `10^{-5}` notation.
+    pub scientific: Prec,
+}
+
+/// Whether `v` is printed with an exponent (`1.5e-7`): outside `[1e-4, 1e6)` in magnitude.
+pub fn is_scientific(v: f64) -> bool {
+    v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs())
+}
+
+/// The shortest decimal that reads back as exactly `v`, with an exponent outside
+/// `[1e-4, 1e6)`: `0.83`, `-2.5`, `1.5e-7`, `3e7`. Integers print without a fraction.
+pub fn shortest(v: f64) -> String {
+    if is_scientific(v) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// The precedence of `e` as printed by a target with table `t`.
+pub fn precedence(e: &Expr, t: PrecTable) -> Prec {
+    let number = |c: f64| {
+        if c < 0.0 || (c == 0.0 && c.is_sign_negative()) {
+            Prec::Neg
+        } else if is_scientific(c) {
+            t.scientific
+        } else {
+            Prec::Atom
+        }
+    };
+    match e {
+        Expr::Const(c) => number(*c),
+        Expr::Var(_) | Expr::Call(..) => Prec::Atom,
+        Expr::Linear { terms, bias } => match terms.as_slice() {
+            [] => number(*bias),
+            [(w, inner)] if *bias == 0.0 => {
+                if *w == 1.0 {
+                    precedence(inner, t)
+                } else if *w < 0.0 {
+                    Prec::Neg
+                } else {
+                    Prec::Product
+                }
+            }
+            _ => Prec::Sum,
+        },
+        Expr::Product(..) => Prec::Product,
+        Expr::Quotient(..) => t.quotient,
+    }
+}
+
+/// `s` (printed with precedence `child`) in `open`/`close` brackets where it would otherwise
+/// bind more loosely than its parent needs: an operand at position `need` requires
+/// `child >= need`.
+pub fn parenthesize(s: String, child: Prec, need: Prec, open: &str, close: &str) -> String {
+    if child >= need {
+        s
+    } else {
+        format!("{open}{s}{close}")
+    }
+}
+
+/// The weakest precedence an operand may have at a given position: the left operand of a
+/// left-associative operator of precedence `p` may bind like `p`, the right one must bind
+/// tighter (so `a - (b - c)` and `a / (b * c)` keep their brackets).
+pub fn operand(p: Prec, right: bool) -> Prec {
+    if !right {
+        return p;
+    }
+    match p {
+        Prec::Sum => Prec::Product,
+        Prec::Product => Prec::Neg,
+        Prec::Neg => Prec::Power,
+        Prec::Power | Prec::Atom => Prec::Atom,
+    }
+}
+
+/// Operators whose regularization (clamp or guard) is visible in a printed formula.
+pub fn is_guarded(op: Op) -> bool {
+    matches!(op, Op::Mul | Op::Div | Op::Exp | Op::Log)
+}
+
+/// Display names of the observation variables: the family's where given (and distinct),
+/// otherwise `x0 .. x{n-1}`.
+pub fn variable_names(given: &[String], n: usize, valid: impl Fn(&str) -> bool) -> Vec<String> {
+    let fallback = || (0..n).map(|i| format!("x{i}")).collect();
+    if given.len() != n || !given.iter().all(|s| valid(s)) {
+        return fallback();
+    }
+    let mut sorted: Vec<&String> = given.iter().collect();
+    sorted.sort();
+    sorted.dedup();
+    if sorted.len() != n {
+        return fallback();
+    }
+    given.to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const INFIX: PrecTable = PrecTable {
+        quotient: Prec::Product,
+        scientific: Prec::Atom,
+    };
+
+    #[test]
+    fn shortest_numbers_read_back_exactly() {
+        for v in [
+            0.83,
+            -2.5,
+            1.5e-7,
+            3e7,
+            1.0,
+            0.1 + 0.2,
+            f64::from(0.83f32),
+            123456.75,
+        ] {
+            let s = shortest(v);
+            assert_eq!(s.parse::<f64>().unwrap(), v, "{s}");
+        }
+        assert_eq!(shortest(2.0), "2");
+        assert_eq!(shortest(1.5e-7), "1.5e-7");
+        assert_eq!(shortest(-0.25), "-0.25");
+    }
+
+    #[test]
+    fn the_table_orders_sums_below_products_below_atoms() {
+        let sum = Expr::Linear {
+            terms: vec![(2.0, Expr::Var(0))],
+            bias: 1.0,
+        };
+        let scaled = Expr::Linear {
+            terms: vec![(2.0, Expr::Var(0))],
+            bias: 0.0,
+        };
+        let negated = Expr::Linear {
+            terms: vec![(-1.0, Expr::Var(0))],
+            bias: 0.0,
+        };
+        assert_eq!(precedence(&sum, INFIX), Prec::Sum);
+        assert_eq!(precedence(&scaled, INFIX), Prec::Product);
+        assert_eq!(precedence(&negated, INFIX), Prec::Neg);
+        assert_eq!(precedence(&Expr::Const(-1.0), INFIX), Prec::Neg);
+        assert_eq!(precedence(&Expr::Var(3), INFIX), Prec::Atom);
+        assert_eq!(
+            parenthesize(
+                "a + b".into(),
+                Prec::Sum,
+                operand(Prec::Product, true),
+                "(",
+                ")"
+            ),
+            "(a + b)"
+        );
+        assert_eq!(
+            parenthesize(
+                "a * b".into(),
+                Prec::Product,
+                operand(Prec::Product, false),
+                "(",
+                ")"
+            ),
+            "a * b"
+        );
+        assert_eq!(
+            parenthesize(
+                "a * b".into(),
+                Prec::Product,
+                operand(Prec::Product, true),
+                "(",
+                ")"
+            ),
+            "(a * b)"
+        );
+    }
+
+    #[test]
+    fn duplicate_or_missing_names_fall_back_to_indices() {
+        let ok = |_: &str| true;
+        let names: Vec<String> = ["x", "v"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(variable_names(&names, 2, ok), names);
+        let dup: Vec<String> = ["x", "x"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(variable_names(&dup, 2, ok), ["x0", "x1"]);
+        assert_eq!(variable_names(&[], 2, ok), ["x0", "x1"]);
+    }
+}

@@ -1,0 +1,398 @@
+//! Rust source: a `no_std` module with the policy as plain functions.
+//!
+//! The module needs only `core` and the `libm` crate, has no `unsafe` and no allocation, and
+//! can be used as its own file (`mod policy;`) or through `include!`. It defines
+//! `OBS_DIM`, `ACTION_DIM`, and per float type `policy_f64`/`policy_f32` (the action) and
+//! `pre_tanh_f64`/`pre_tanh_f32` (the formulas `f_i(obs)`); the formulas and the export's
+//! facts are in the doc comments.
+//!
+//! Numbers: the code mirrors `Expr::eval` operation for operation (sums bias first, see
+//! [`super::infix`]; regularized operators as small helper functions copied from
+//! `csp_runtime::ops`, emitted only when used; f32 literals are the f64 constants rounded to
+//! f32 as `Real::from_f64` does), so the compiled functions return the runtime's values bit
+//! for bit. The compile tests hold it to that.
+
+use super::Document;
+use super::infix::{self, Spelling};
+use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
+use csp_runtime::{Expr, Op};
+use std::collections::BTreeSet;
+use std::fmt::Write;
+
+/// The float types to emit functions for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RustOptions {
+    pub f64: bool,
+    pub f32: bool,
+}
+
+impl Default for RustOptions {
+    fn default() -> Self {
+        Self {
+            f64: true,
+            f32: true,
+        }
+    }
+}
+
+/// One float type of the emitted code.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Float {
+    F64,
+    F32,
+}
+
+impl Float {
+    fn name(self) -> &'static str {
+        match self {
+            Float::F64 => "f64",
+            Float::F32 => "f32",
+        }
+    }
+
+    /// A literal for `v` as `Real::from_f64` converts it (`{:?}` always has a `.` or an
+    /// exponent, so it is a float literal; negative values come with their sign).
+    fn literal(self, v: f64) -> String {
+        match self {
+            Float::F64 => format!("{v:?}"),
+            Float::F32 => format!("{:?}", v as f32),
+        }
+    }
+
+    /// `libm`'s name of a plain function of this type.
+    fn libm(self, f: &str) -> String {
+        match self {
+            Float::F64 => format!("libm::{f}"),
+            Float::F32 => format!("libm::{f}f"),
+        }
+    }
+}
+
+/// Spelling of one float type's functions: helper names for the regularized operators.
+struct RustSpelling<'a> {
+    float: Float,
+    names: &'a [String],
+}
+
+/// The helper function implementing a regularized operator (`None`: a `libm` call or the
+/// identity).
+fn helper(op: Op) -> Option<&'static str> {
+    match op {
+        Op::Mul => Some("csp_mul"),
+        Op::Div => Some("csp_div"),
+        Op::Exp => Some("csp_exp"),
+        Op::Log => Some("csp_log"),
+        Op::Cond => Some("csp_cond"),
+        Op::Sin | Op::Cos | Op::Id => None,
+    }
+}
+
+impl Spelling for RustSpelling<'_> {
+    fn var(&self, i: usize) -> String {
+        self.names[i].clone()
+    }
+    fn number(&self, v: f64) -> String {
+        self.float.literal(v)
+    }
+    fn function(&self, op: Op) -> Option<String> {
+        match (op, helper(op)) {
+            (_, Some(h)) => Some(format!("{h}_{}", self.float.name())),
+            (Op::Sin, None) => Some(self.float.libm("sin")),
+            (Op::Cos, None) => Some(self.float.libm("cos")),
+            _ => None,
+        }
+    }
+    fn bias_first(&self) -> bool {
+        true
+    }
+}
+
+const KEYWORDS: &[&str] = &[
+    "as", "break", "const", "continue", "crate", "else", "enum", "extern", "false", "fn", "for",
+    "if", "impl", "in", "let", "loop", "match", "mod", "move", "mut", "pub", "ref", "return",
+    "self", "static", "struct", "super", "trait", "true", "type", "unsafe", "use", "where",
+    "while", "async", "await", "dyn", "abstract", "become", "box", "do", "final", "macro",
+    "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "gen", "union",
+];
+
+/// Whether `name` can be a local variable of the emitted functions without a warning or a
+/// clash (`snake_case`, not a keyword, not one of the module's own names).
+fn valid_local(name: &str) -> bool {
+    let mut chars = name.chars();
+    let head_ok = chars
+        .next()
+        .is_some_and(|c| c.is_ascii_lowercase() || c == '_');
+    head_ok
+        && name != "_"
+        && chars.all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+        && !KEYWORDS.contains(&name)
+        && !name.starts_with("csp_")
+        && !["obs", "f", "libm", "core", "std"].contains(&name)
+}
+
+fn used_vars(e: &Expr, out: &mut BTreeSet<usize>) {
+    if let Expr::Var(i) = e {
+        out.insert(*i);
+    }
+    for c in e.children() {
+        used_vars(c, out);
+    }
+}
+
+fn used_ops(e: &Expr, out: &mut BTreeSet<Op>) {
+    if let Expr::Call(op, _) = e {
+        out.insert(*op);
+    }
+    for c in e.children() {
+        used_ops(c, out);
+    }
+}
+
+/// Prints the policy of `doc` as a Rust module.
+pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
+    let policy = doc.policy;
+    let n = policy.obs_dim();
+    let a = policy.action_dim();
+    let names = super::variable_names(&policy.meta.obs_names, n, valid_local);
+    let mut vars = BTreeSet::new();
+    let mut ops = BTreeSet::new();
+    for e in &policy.actions {
+        used_vars(e, &mut vars);
+        used_ops(e, &mut ops);
+    }
+
+    let mut out = String::new();
+    let _ = writeln!(out, "// Closed-form CSP policy: {}.", doc.title);
+    let _ = writeln!(
+        out,
+        "// Generated by csp-export {}. Needs only `core` and the `libm` crate (no_std).",
+        env!("CARGO_PKG_VERSION")
+    );
+    for fact in &doc.facts {
+        let _ = writeln!(out, "// {fact}");
+    }
+    let _ = writeln!(out);
+    let _ = writeln!(
+        out,
+        "/// Number of observation values: `[{}]`.",
+        names.join(", ")
+    );
+    let _ = writeln!(out, "pub const OBS_DIM: usize = {n};");
+    let _ = writeln!(out, "/// Number of action dimensions.");
+    let _ = writeln!(out, "pub const ACTION_DIM: usize = {a};");
+
+    let formula_doc = formula_doc(doc, &ops);
+    for float in [Float::F64, Float::F32] {
+        let wanted = match float {
+            Float::F64 => opts.f64,
+            Float::F32 => opts.f32,
+        };
+        if wanted {
+            functions(&mut out, doc, float, &names, &vars, &formula_doc);
+        }
+    }
+    for float in [Float::F64, Float::F32] {
+        let wanted = match float {
+            Float::F64 => opts.f64,
+            Float::F32 => opts.f32,
+        };
+        if wanted {
+            helpers(&mut out, float, &ops);
+        }
+    }
+    out
+}
+
+/// The doc-comment lines with the formulas (text format) and a note on the operators.
+fn formula_doc(doc: &Document<'_>, ops: &BTreeSet<Op>) -> Vec<String> {
+    let mut lines = vec!["```text".to_string()];
+    lines.extend(super::text::formula_lines(doc));
+    lines.push("```".to_string());
+    let guarded: Vec<&str> = ops
+        .iter()
+        .filter(|op| super::is_guarded(**op))
+        .map(|op| op.name())
+        .collect();
+    if !guarded.is_empty() {
+        lines.push(String::new());
+        lines.push(format!(
+            "`{}`: csp-runtime's regularized operators (clamped factors, guarded \
+             denominators; see `csp_runtime::ops`).",
+            guarded.join("`, `")
+        ));
+    }
+    lines
+}
+
+fn functions(
+    out: &mut String,
+    doc: &Document<'_>,
+    float: Float,
+    names: &[String],
+    vars: &BTreeSet<usize>,
+    formula_doc: &[String],
+) {
+    let policy = doc.policy;
+    let (n, a, t) = (policy.obs_dim(), policy.action_dim(), float.name());
+    let sp = RustSpelling { float, names };
+    let _ = writeln!(out);
+    let _ = writeln!(
+        out,
+        "/// The action for observation `obs = [{}]` ({t}):",
+        names.join(", ")
+    );
+    let _ = writeln!(out, "///");
+    for line in formula_doc {
+        if line.is_empty() {
+            let _ = writeln!(out, "///");
+        } else {
+            let _ = writeln!(out, "/// {line}");
+        }
+    }
+    let _ = writeln!(out, "pub fn policy_{t}(obs: &[{t}; {n}]) -> [{t}; {a}] {{");
+    let _ = writeln!(out, "    let f = pre_tanh_{t}(obs);");
+    let actions: Vec<String> = (0..a)
+        .map(|i| {
+            let tanh = format!("{}(f[{i}])", float.libm("tanh"));
+            let (lo, hi) = (policy.meta.action_low[i], policy.meta.action_high[i]);
+            if lo == -1.0 && hi == 1.0 {
+                tanh
+            } else {
+                let (lo, hi) = (float.literal(lo), float.literal(hi));
+                format!("{lo} + ({tanh} + 1.0) * 0.5 * ({hi} - {lo})")
+            }
+        })
+        .collect();
+    let _ = writeln!(out, "    [{}]", actions.join(", "));
+    let _ = writeln!(out, "}}");
+    let _ = writeln!(out);
+    let _ = writeln!(
+        out,
+        "/// The pre-tanh outputs `f_i(obs)` of [`policy_{t}`], one per action dimension."
+    );
+    let _ = writeln!(
+        out,
+        "pub fn pre_tanh_{t}(obs: &[{t}; {n}]) -> [{t}; {a}] {{"
+    );
+    if vars.is_empty() {
+        let _ = writeln!(out, "    let _ = obs;");
+    }
+    for &i in vars {
+        let _ = writeln!(out, "    let {} = obs[{i}];", names[i]);
+    }
+    let exprs: Vec<String> = policy
+        .actions
+        .iter()
+        .map(|e| infix::print(e, &sp))
+        .collect();
+    if a == 1 {
+        let _ = writeln!(out, "    [{}]", exprs[0]);
+    } else {
+        let _ = writeln!(out, "    [");
+        for e in exprs {
+            let _ = writeln!(out, "        {e},");
+        }
+        let _ = writeln!(out, "    ]");
+    }
+    let _ = writeln!(out, "}}");
+}
+
+fn helpers(out: &mut String, float: Float, ops: &BTreeSet<Op>) {
+    let t = float.name();
+    let l = |v: f64| float.literal(v);
+    let needs_clamp = ops.contains(&Op::Mul) || ops.contains(&Op::Exp);
+    if needs_clamp {
+        let _ = write!(
+            out,
+            "
+/// `x` limited to `[lo, hi]`; NaN stays NaN.
+#[inline]
+fn csp_clamp_{t}(x: {t}, lo: {t}, hi: {t}) -> {t} {{
+    if x < lo {{
+        lo
+    }} else if x > hi {{
+        hi
+    }} else {{
+        x
+    }}
+}}
+"
+        );
+    }
+    for op in ops {
+        let body = match op {
+            Op::Mul => format!(
+                "/// csp-runtime's `mul`: each factor clamped to `[-{c}, {c}]`.
+#[inline]
+fn csp_mul_{t}(a: {t}, b: {t}) -> {t} {{
+    csp_clamp_{t}(a, -{c}, {c}) * csp_clamp_{t}(b, -{c}, {c})
+}}",
+                c = l(MUL_CLAMP)
+            ),
+            Op::Div => format!(
+                "/// csp-runtime's `div`: 0 when the denominator is below {d}.
+#[inline]
+fn csp_div_{t}(a: {t}, b: {t}) -> {t} {{
+    if b < {d} {{ 0.0 }} else {{ a / b }}
+}}",
+                d = l(DIV_MIN_DENOMINATOR)
+            ),
+            Op::Exp => format!(
+                "/// csp-runtime's `exp`: the exponent clamped to `[{lo}, {hi}]`.
+#[inline]
+fn csp_exp_{t}(x: {t}) -> {t} {{
+    {exp}(csp_clamp_{t}(x, {lo}, {hi}))
+}}",
+                lo = l(EXP_MIN),
+                hi = l(EXP_MAX),
+                exp = float.libm("exp")
+            ),
+            Op::Log => format!(
+                "/// csp-runtime's `log`: `ln(max(x, {m}))`.
+#[inline]
+fn csp_log_{t}(x: {t}) -> {t} {{
+    {ln}(if x < {m} {{ {m} }} else {{ x }})
+}}",
+                m = l(LOG_MIN),
+                ln = float.libm("log")
+            ),
+            Op::Cond => format!(
+                "/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
+#[inline]
+fn csp_cond_{t}(a: {t}, b: {t}, c: {t}) -> {t} {{
+    let s = 1.0 / (1.0 + {exp}(-a));
+    s * b + (1.0 - s) * c
+}}",
+                exp = float.libm("exp")
+            ),
+            Op::Sin | Op::Cos | Op::Id => continue,
+        };
+        let _ = writeln!(out);
+        let _ = writeln!(out, "{body}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locals_must_be_plain_snake_case_names() {
+        assert!(valid_local("x_dot"));
+        assert!(valid_local("theta"));
+        assert!(!valid_local("Theta"));
+        assert!(!valid_local("type"));
+        assert!(!valid_local("csp_mul_f64"));
+        assert!(!valid_local("obs"));
+        assert!(!valid_local("\\dot{x}"));
+        assert!(!valid_local("2x"));
+    }
+
+    #[test]
+    fn literals_are_float_literals_of_the_converted_value() {
+        assert_eq!(Float::F64.literal(2.0), "2.0");
+        assert_eq!(Float::F64.literal(-1e-7), "-1e-7");
+        assert_eq!(Float::F32.literal(f64::from(0.83f32)), "0.83");
+        assert_eq!(Float::F32.literal(0.1), "0.1");
+    }
+}
