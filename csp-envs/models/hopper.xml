@@ -1,0 +1,47 @@
+<!--
+  Hopper-params (csp-envs). A planar one-legged hopper: torso, thigh, leg, foot.
+
+  Every physical number is Gymnasium 1.4's `hopper.xml` (Hopper-v5, after openai/gym's Hopper),
+  kept with the same literals so the compiled model is the same bit for bit, except:
+    - timestep 0.004 (rand_param_envs doubled Gym's 0.002; with frame_skip 4 one env step is 0.016 s).
+  Left out because they do not touch the physics: lights, cameras, textures, materials.
+  tools/gym_reference_mujoco.py checks this file against Gymnasium's, array by array.
+
+  qpos: rootx, rootz, rooty (torso pitch), thigh_joint, leg_joint, foot_joint.
+  Actuators: three motors (gear 200, ctrl in [-1, 1]) on thigh, leg and foot.
+-->
+<mujoco model="hopper">
+  <compiler angle="degree" inertiafromgeom="true"/>
+  <option integrator="RK4" timestep="0.004"/>
+  <default>
+    <joint armature="1" damping="1" limited="true"/>
+    <geom conaffinity="1" condim="1" contype="1" margin="0.001" rgba="0.8 0.6 .4 1" solimp=".8 .8 .01" solref=".02 1"/>
+    <motor ctrllimited="true" ctrlrange="-.4 .4"/>
+  </default>
+  <worldbody>
+    <geom name="floor" type="plane" pos="0 0 0" size="20 20 .125" conaffinity="1" condim="3" rgba="0.8 0.9 0.8 1"/>
+    <body name="torso" pos="0 0 1.25">
+      <joint name="rootx" type="slide" axis="1 0 0" pos="0 0 -1.25" armature="0" damping="0" limited="false" stiffness="0"/>
+      <joint name="rootz" type="slide" axis="0 0 1" pos="0 0 -1.25" ref="1.25" armature="0" damping="0" limited="false" stiffness="0"/>
+      <joint name="rooty" type="hinge" axis="0 1 0" pos="0 0 0" armature="0" damping="0" limited="false" stiffness="0"/>
+      <geom name="torso_geom" type="capsule" size="0.05 0.19999999999999996" friction="0.9"/>
+      <body name="thigh" pos="0 0 -0.19999999999999996">
+        <joint name="thigh_joint" type="hinge" axis="0 -1 0" pos="0 0 0" range="-150 0"/>
+        <geom name="thigh_geom" type="capsule" pos="0 0 -0.22500000000000009" size="0.05 0.22500000000000003" friction="0.9"/>
+        <body name="leg" pos="0 0 -0.70000000000000007">
+          <joint name="leg_joint" type="hinge" axis="0 -1 0" pos="0 0 0.25" range="-150 0"/>
+          <geom name="leg_geom" type="capsule" size="0.04 0.25" friction="0.9"/>
+          <body name="foot" pos="0.13 0 -0.35">
+            <joint name="foot_joint" type="hinge" axis="0 -1 0" pos="-0.13 0 0.1" range="-45 45"/>
+            <geom name="foot_geom" type="capsule" pos="-0.065 0 0.1" quat="0.70710678118654757 0 -0.70710678118654746 0" size="0.06 0.195" friction="2.0"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="thigh_joint" gear="200.0" ctrllimited="true" ctrlrange="-1.0 1.0"/>
+    <motor joint="leg_joint" gear="200.0" ctrllimited="true" ctrlrange="-1.0 1.0"/>
+    <motor joint="foot_joint" gear="200.0" ctrllimited="true" ctrlrange="-1.0 1.0"/>
+  </actuator>
+</mujoco>
