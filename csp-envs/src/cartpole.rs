@@ -3,6 +3,11 @@
 //! The task sets the force magnitude and the pole half-length. Train tasks draw
 //! `force_mag ~ U[7.5, 12.5]`, `length ~ U[0.3, 0.7]`; test tasks are out of distribution:
 //! each parameter uniform over the union `[5, 7.5] ∪ [12.5, 15]` and `[0.2, 0.3] ∪ [0.7, 0.8]`.
+//!
+//! The step is written in the same operation order as Gymnasium's `CartPole-v1` (`np.square`
+//! groupings included), so with `force_mag = 10`, `length = 0.5` and actions `±1` it reproduces
+//! Gymnasium's f64 states bit for bit (`tests/cartpole_gym_parity.rs` replays a trajectory
+//! recorded by `tools/gym_reference_cartpole.py`).
 
 use crate::scene::{Scene, Shape};
 use crate::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily, TaskSet};
@@ -43,10 +48,7 @@ impl Default for CartpoleTask {
 
 impl CartpoleTask {
     pub fn to_task(self) -> Task {
-        match serde_json::to_value(self) {
-            Ok(serde_json::Value::Object(m)) => Task(m),
-            _ => unreachable!("a struct serialises to an object"),
-        }
+        Task::from_params(&self)
     }
 }
 
@@ -89,6 +91,13 @@ impl Cartpole {
     pub fn set_params(&mut self, task: CartpoleTask) {
         self.task = task;
     }
+
+    /// Puts the system in a given state `[x, x_dot, theta, theta_dot]` and restarts the
+    /// horizon count (for replaying a recorded trajectory).
+    pub fn set_state(&mut self, state: [f64; 4]) {
+        self.state = state;
+        self.steps = 0;
+    }
 }
 
 fn spec() -> EnvSpec {
@@ -116,11 +125,7 @@ impl Env for Cartpole {
     }
 
     fn set_task(&mut self, task: &Task) -> Result<(), EnvError> {
-        let t: CartpoleTask = serde_json::from_value(serde_json::Value::Object(task.0.clone()))
-            .map_err(|e| EnvError::BadTask {
-                family: "cartpole-fl-ood",
-                message: e.to_string(),
-            })?;
+        let t: CartpoleTask = task.parse("cartpole-fl-ood")?;
         if !(t.force_mag.is_finite() && t.length.is_finite() && t.length > 0.0) {
             return Err(EnvError::BadTask {
                 family: "cartpole-fl-ood",
@@ -149,9 +154,10 @@ impl Env for Cartpole {
         let polemass_length = MASS_POLE * l;
         let [x, x_dot, theta, theta_dot] = self.state;
         let (sin, cos) = theta.sin_cos();
-        let temp = (force + polemass_length * theta_dot * theta_dot * sin) / TOTAL_MASS;
+        // Grouped as Gymnasium's `np.square(theta_dot)` and `np.square(costheta)`.
+        let temp = (force + polemass_length * (theta_dot * theta_dot) * sin) / TOTAL_MASS;
         let theta_acc =
-            (GRAVITY * sin - cos * temp) / (l * (4.0 / 3.0 - MASS_POLE * cos * cos / TOTAL_MASS));
+            (GRAVITY * sin - cos * temp) / (l * (4.0 / 3.0 - MASS_POLE * (cos * cos) / TOTAL_MASS));
         let x_acc = temp - polemass_length * theta_acc * cos / TOTAL_MASS;
         self.state = [
             x + TAU * x_dot,
@@ -283,9 +289,9 @@ mod tests {
         // Independent computation of the same Euler step.
         let (f, l, mp, mc, g) = (3.0, 0.75, 0.1, 1.0, 9.8);
         let th: f64 = 0.03;
-        let temp = (f + mp * l * 0.04 * 0.04 * th.sin()) / (mc + mp);
+        let temp = (f + mp * l * (0.04 * 0.04) * th.sin()) / (mp + mc);
         let thacc = (g * th.sin() - th.cos() * temp)
-            / (l * (4.0 / 3.0 - mp * th.cos() * th.cos() / (mc + mp)));
+            / (l * (4.0 / 3.0 - mp * (th.cos() * th.cos()) / (mp + mc)));
         let xacc = temp - mp * l * thacc * th.cos() / (mc + mp);
         let expect = [
             0.01 + 0.02 * -0.02,

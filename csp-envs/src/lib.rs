@@ -6,6 +6,18 @@
 //! A *family* is a distribution over tasks (force magnitude and pole length, gravity, dynamics
 //! multipliers, target velocity) plus the environment those tasks parameterise. Its sampler is
 //! deterministic by seed: the same seed gives the same train and test tasks on every machine.
+//!
+//! Modules:
+//! - [`cartpole`]: Cartpole-fl-ood in plain Rust (bit for bit Gymnasium's CartPole equations).
+//! - [`lunar_lander`]: LunarLander-params on Box2D 2.4 (`box2d-rs`), Gymnasium's continuous
+//!   lander with a task gravity; its parity with Gymnasium (Box2D 2.3) is stated there.
+//! - `mujoco` (feature `mujoco`): the four MuJoCo families.
+//! - [`vec_env`]: many instances of one family stepped in parallel (rayon), flat buffers.
+//! - [`check`]: the conformance checker every family's tests run.
+//! - [`scene`] and [`render`]: a state as 2-D shapes, rasterised to PNG frames or a GIF.
+//!
+//! Without the `mujoco` feature the four MuJoCo names are still known to [`family`]: they give
+//! [`EnvError::MujocoDisabled`], which says how to enable them.
 
 use serde::{Deserialize, Serialize};
 
@@ -15,6 +27,31 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct Task(pub serde_json::Map<String, serde_json::Value>);
+
+impl Task {
+    /// The task holding a family's typed parameters (any struct that serialises to an object).
+    pub fn from_params<T: Serialize>(params: &T) -> Task {
+        match serde_json::to_value(params) {
+            Ok(serde_json::Value::Object(m)) => Task(m),
+            Ok(other) => panic!("task parameters must serialise to a JSON object, got {other}"),
+            Err(e) => panic!("task parameters failed to serialise: {e}"),
+        }
+    }
+
+    /// Parses the task into a family's typed parameters; missing, unknown (with
+    /// `#[serde(deny_unknown_fields)]`) or mistyped fields are an [`EnvError::BadTask`].
+    pub fn parse<T: serde::de::DeserializeOwned>(
+        &self,
+        family: &'static str,
+    ) -> Result<T, EnvError> {
+        serde_json::from_value(serde_json::Value::Object(self.0.clone())).map_err(|e| {
+            EnvError::BadTask {
+                family,
+                message: format!("{e} (task: {})", serde_json::Value::Object(self.0.clone())),
+            }
+        })
+    }
+}
 
 /// What one call of [`Env::step`] returns besides the observation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,6 +112,29 @@ pub enum EnvError {
         family: &'static str,
         message: String,
     },
+    #[error(
+        "task family `{name}` needs MuJoCo, which this build leaves out: run `cargo xtask mujoco` \
+         (fetches the pinned MuJoCo library) and build with `--features mujoco` \
+         (e.g. `cargo test -p csp-envs --features mujoco`)"
+    )]
+    MujocoDisabled { name: String },
+    #[error(
+        "bad task selector `{selector}`: expected `train:N` or `test:N` (N below {n_train} and \
+         {n_test}) or a JSON object of parameters ({message})"
+    )]
+    BadTaskSelector {
+        selector: String,
+        n_train: usize,
+        n_test: usize,
+        message: String,
+    },
+    #[error("{context}: expected {expected} {what}, got {got}")]
+    WrongLength {
+        context: String,
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("{0}")]
     Unavailable(String),
 }
@@ -96,6 +156,40 @@ pub struct TaskSet {
     pub test: Vec<Task>,
 }
 
+impl TaskSet {
+    /// The task a user names: `train:N` or `test:N` (0-based index into this set), or a JSON
+    /// object of parameters such as `{"force_mag": 6.0, "length": 0.75}` (checked by the
+    /// family's [`Env::set_task`], not here).
+    pub fn pick(&self, selector: &str) -> Result<Task, EnvError> {
+        let bad = |message: String| EnvError::BadTaskSelector {
+            selector: selector.to_string(),
+            n_train: self.train.len(),
+            n_test: self.test.len(),
+            message,
+        };
+        let s = selector.trim();
+        if s.starts_with('{') {
+            return serde_json::from_str(s).map_err(|e| bad(format!("invalid JSON: {e}")));
+        }
+        let (set, index) = s
+            .split_once(':')
+            .ok_or_else(|| bad("no `:` and not a JSON object".into()))?;
+        let tasks = match set.trim() {
+            "train" => &self.train,
+            "test" => &self.test,
+            other => return Err(bad(format!("unknown set `{other}`"))),
+        };
+        let i: usize = index
+            .trim()
+            .parse()
+            .map_err(|e| bad(format!("index `{index}`: {e}")))?;
+        tasks
+            .get(i)
+            .cloned()
+            .ok_or_else(|| bad(format!("index {i} out of range")))
+    }
+}
+
 /// A task family: its environment and its task distributions.
 pub trait TaskFamily: Send + Sync {
     /// Registry name, one of [`FAMILY_NAMES`].
@@ -112,12 +206,35 @@ pub trait TaskFamily: Send + Sync {
 }
 
 pub mod cartpole;
+pub mod check;
+pub mod lunar_lander;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
+pub mod render;
 pub mod scene;
+pub mod vec_env;
 
 /// The family registered under `name` (one of [`FAMILY_NAMES`]).
 pub fn family(name: &str) -> Result<Box<dyn TaskFamily>, EnvError> {
     match name {
         "cartpole-fl-ood" => Ok(Box::new(cartpole::CartpoleFamily)),
+        "lunarlander-params" => Ok(Box::new(lunar_lander::LunarLanderFamily)),
+        #[cfg(feature = "mujoco")]
+        "hopper-params" => Ok(Box::new(mujoco::hopper::HopperFamily::default())),
+        #[cfg(feature = "mujoco")]
+        "walker2d-params" => Ok(Box::new(mujoco::walker2d::Walker2dFamily::default())),
+        #[cfg(feature = "mujoco")]
+        "invdoublependulum-params" => Ok(Box::new(
+            mujoco::inverted_double_pendulum::InvertedDoublePendulumFamily::default(),
+        )),
+        #[cfg(feature = "mujoco")]
+        "cheetah-vel-ood" => Ok(Box::new(mujoco::half_cheetah::HalfCheetahFamily::default())),
+        #[cfg(not(feature = "mujoco"))]
+        "hopper-params" | "walker2d-params" | "invdoublependulum-params" | "cheetah-vel-ood" => {
+            Err(EnvError::MujocoDisabled {
+                name: name.to_string(),
+            })
+        }
         _ => Err(EnvError::UnknownFamily {
             name: name.to_string(),
         }),
