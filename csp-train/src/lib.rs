@@ -1,1 +1,42 @@
-//! (being written)
+//! # csp-train
+//!
+//! Trains contextual symbolic policies (CSP, `../shared/spec/csp-algorithm.md`) with candle:
+//! a PEARL-style context encoder infers a task variable z from a few transitions; a parameter
+//! generator and a path selector turn z into the weights and the active paths of a small
+//! symbolic network, one per action dimension, which is the policy's mean; soft actor-critic
+//! with twin Q networks trains it all. After training, each task's network collapses into a
+//! closed-form formula (`csp-export`).
+//!
+//! Map of the crate (data flows in this order during training):
+//! * [`config`]: the one configuration struct, its CPU and paper settings, the CLI overrides.
+//! * [`collect`], [`host`], [`replay`]: rollouts of the host-side policy into per-task buffers.
+//! * [`encoder`], [`symbolic`], [`actor`], [`critic`]: the networks; [`nn`] and [`params`]
+//!   their building blocks; [`optim`] Adam; [`noise`] seeded random tensors.
+//! * [`sac`]: one gradient step on a meta-batch; [`schedule`]: temperature and L0 target.
+//! * [`trainer`]: the loop (Algorithm 1 with PEARL's data schedule), with [`metrics`],
+//!   [`plots`] and [`checkpoint`]s; [`evaluate`]: the evaluation protocol.
+//! * [`model`] and [`context`]: what `csp-export` reads (`CspModel`, `ctx.json`).
+
+pub mod actor;
+pub mod agent;
+pub mod checkpoint;
+pub mod collect;
+pub mod config;
+pub mod context;
+pub mod critic;
+pub mod encoder;
+pub mod evaluate;
+pub mod fsutil;
+pub mod host;
+pub mod model;
+pub mod nn;
+pub mod noise;
+pub mod optim;
+pub mod params;
+pub mod replay;
+pub mod sac;
+pub mod schedule;
+pub mod symbolic;
+
+pub use context::{ContextFile, Transition, collect_context};
+pub use model::{ActionParams, CspModel};

@@ -1,0 +1,307 @@
+//! Checkpoints: everything a run needs to continue exactly, written so that a kill at any
+//! moment loses nothing but the iteration in progress.
+//!
+//! ```text
+//! <run>/checkpoints/LATEST              name of the newest complete checkpoint
+//! <run>/checkpoints/ckpt-000012/
+//!     model.safetensors   every network (encoder., actor., critic., target.), with metadata:
+//!                         format, the resolved config (JSON), sizes, the task set, iteration
+//!     optim.safetensors   the Adam moments
+//!     replay.safetensors  the RL and encoder buffers of every train task
+//!     state.json          iteration, counters, RNG stream positions, Adam step counts
+//! ```
+//!
+//! A checkpoint directory is written under a temporary name and renamed when complete; only
+//! then is `LATEST` replaced (atomically). Older checkpoints beyond `keep_checkpoints` are
+//! removed afterwards. `model.safetensors` is self-contained: it is what `CspModel::load` and
+//! `csp-export` read.
+
+use crate::config::TrainConfig;
+use crate::fsutil::write_atomic;
+use crate::params::HostTensors;
+use anyhow::{Context, Result, bail};
+use csp_envs::TaskSet;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// `format` of model files.
+pub const MODEL_FORMAT: &str = "csp-model";
+/// Version of the checkpoint layout.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// The position of one RNG stream.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RngState {
+    /// The 32-byte seed, hex.
+    pub seed: String,
+    pub stream: u64,
+    /// Word position, decimal (a u128).
+    pub word_pos: String,
+}
+
+impl RngState {
+    pub fn of(rng: &ChaCha8Rng) -> Self {
+        Self {
+            seed: rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos().to_string(),
+        }
+    }
+
+    pub fn restore(&self) -> Result<ChaCha8Rng> {
+        use rand::SeedableRng;
+        if self.seed.len() != 64 {
+            bail!(
+                "RNG state: seed must be 64 hex digits, got {}",
+                self.seed.len()
+            );
+        }
+        let mut seed = [0u8; 32];
+        for (i, b) in seed.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&self.seed[2 * i..2 * i + 2], 16)
+                .context("RNG state: bad seed hex")?;
+        }
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(
+            self.word_pos
+                .parse()
+                .context("RNG state: bad word position")?,
+        );
+        Ok(rng)
+    }
+}
+
+/// The loop's own state (`state.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    /// Completed iterations.
+    pub iteration: usize,
+    /// Environment transitions collected so far.
+    pub env_steps: u64,
+    /// Gradient steps taken so far.
+    pub grad_steps: u64,
+    /// Training wall-clock seconds so far (over every session of the run).
+    pub wall_s: f64,
+    /// Named RNG streams.
+    pub rngs: BTreeMap<String, RngState>,
+    /// Adam step counts by optimizer name.
+    pub adam_steps: BTreeMap<String, u64>,
+}
+
+/// What goes into one checkpoint.
+#[derive(Debug)]
+pub struct CheckpointData<'a> {
+    pub config: &'a TrainConfig,
+    pub obs_dim: usize,
+    pub action_dim: usize,
+    pub tasks: &'a TaskSet,
+    pub model: HostTensors,
+    pub optim: HostTensors,
+    pub replay: HostTensors,
+    pub state: RunState,
+}
+
+fn checkpoints_dir(run: &Path) -> PathBuf {
+    run.join("checkpoints")
+}
+
+/// The metadata stored in `model.safetensors`.
+pub fn model_metadata(
+    config: &TrainConfig,
+    obs_dim: usize,
+    action_dim: usize,
+    tasks: &TaskSet,
+    iteration: usize,
+) -> Result<BTreeMap<String, String>> {
+    let mut m = BTreeMap::new();
+    m.insert("format".into(), MODEL_FORMAT.into());
+    m.insert("version".into(), CHECKPOINT_VERSION.to_string());
+    m.insert("config".into(), serde_json::to_string(config)?);
+    m.insert("obs_dim".into(), obs_dim.to_string());
+    m.insert("action_dim".into(), action_dim.to_string());
+    m.insert("tasks".into(), serde_json::to_string(tasks)?);
+    m.insert("iteration".into(), iteration.to_string());
+    Ok(m)
+}
+
+/// Writes checkpoint `data` into `run` and prunes old ones. Returns its directory.
+pub fn save(run: &Path, data: &CheckpointData, keep: usize) -> Result<PathBuf> {
+    let dir = checkpoints_dir(run);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let name = format!("ckpt-{:06}", data.state.iteration);
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    std::fs::create_dir_all(&tmp)?;
+    let meta = model_metadata(
+        data.config,
+        data.obs_dim,
+        data.action_dim,
+        data.tasks,
+        data.state.iteration,
+    )?;
+    data.model.save(&tmp.join("model.safetensors"), &meta)?;
+    let kind = |k: &str| {
+        let mut m = BTreeMap::new();
+        m.insert("format".to_string(), format!("csp-{k}"));
+        m
+    };
+    data.optim
+        .save(&tmp.join("optim.safetensors"), &kind("optim"))?;
+    data.replay
+        .save(&tmp.join("replay.safetensors"), &kind("replay"))?;
+    write_atomic(
+        &tmp.join("state.json"),
+        serde_json::to_string_pretty(&data.state)?.as_bytes(),
+    )?;
+    let final_dir = dir.join(&name);
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir)?;
+    }
+    std::fs::rename(&tmp, &final_dir)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), final_dir.display()))?;
+    write_atomic(&dir.join("LATEST"), name.as_bytes())?;
+    // Prune: keep the newest `keep` complete checkpoints.
+    let mut all: Vec<String> = std::fs::read_dir(&dir)?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("ckpt-"))
+        .collect();
+    all.sort();
+    let excess = all.len().saturating_sub(keep.max(1));
+    for old in &all[..excess] {
+        if *old != name {
+            let _ = std::fs::remove_dir_all(dir.join(old));
+        }
+    }
+    Ok(final_dir)
+}
+
+/// The newest complete checkpoint of a run directory, if any.
+pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
+    let file = checkpoints_dir(run).join("LATEST");
+    if !file.exists() {
+        return Ok(None);
+    }
+    let name =
+        std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display()))?;
+    let dir = checkpoints_dir(run).join(name.trim());
+    if !dir.join("model.safetensors").exists() {
+        bail!(
+            "{} names {}, which has no model.safetensors",
+            file.display(),
+            dir.display()
+        );
+    }
+    Ok(Some(dir))
+}
+
+/// Resolves a path given to `CspModel::load` or `evaluate`: a run directory (its latest
+/// checkpoint), a checkpoint directory, or a `model.safetensors` file.
+pub fn model_file(path: &Path) -> Result<PathBuf> {
+    if path.is_file() {
+        return Ok(path.to_path_buf());
+    }
+    if !path.is_dir() {
+        bail!(
+            "{}: no such run directory or checkpoint file",
+            path.display()
+        );
+    }
+    if path.join("model.safetensors").is_file() {
+        return Ok(path.join("model.safetensors"));
+    }
+    match latest(path)? {
+        Some(dir) => Ok(dir.join("model.safetensors")),
+        None => bail!(
+            "{}: no checkpoint yet (expected checkpoints/LATEST; has the run finished its first iteration?)",
+            path.display()
+        ),
+    }
+}
+
+/// A model file's tensors and parsed metadata.
+#[derive(Debug)]
+pub struct ModelFile {
+    pub path: PathBuf,
+    pub tensors: HostTensors,
+    pub config: TrainConfig,
+    pub obs_dim: usize,
+    pub action_dim: usize,
+    pub tasks: TaskSet,
+    pub iteration: usize,
+}
+
+/// Reads and checks a `model.safetensors`.
+pub fn read_model(path: &Path) -> Result<ModelFile> {
+    let file = model_file(path)?;
+    let (tensors, meta) = HostTensors::load(&file)?;
+    let field = |k: &str| -> Result<&String> {
+        meta.get(k).with_context(|| {
+            format!(
+                "{}: metadata field `{k}` is missing (not a csp-train model file?)",
+                file.display()
+            )
+        })
+    };
+    if field("format")? != MODEL_FORMAT {
+        bail!(
+            "{}: format is `{}`, expected `{MODEL_FORMAT}`",
+            file.display(),
+            field("format")?
+        );
+    }
+    let version: u32 = field("version")?.parse().context("bad `version`")?;
+    if version != CHECKPOINT_VERSION {
+        bail!(
+            "{}: checkpoint version {version}, this build reads version {CHECKPOINT_VERSION}",
+            file.display()
+        );
+    }
+    let config: TrainConfig = serde_json::from_str(field("config")?)
+        .with_context(|| format!("{}: metadata `config`", file.display()))?;
+    let tasks: TaskSet = serde_json::from_str(field("tasks")?)
+        .with_context(|| format!("{}: metadata `tasks`", file.display()))?;
+    Ok(ModelFile {
+        obs_dim: field("obs_dim")?.parse().context("bad `obs_dim`")?,
+        action_dim: field("action_dim")?.parse().context("bad `action_dim`")?,
+        iteration: field("iteration")?.parse().context("bad `iteration`")?,
+        path: file,
+        tensors,
+        config,
+        tasks,
+    })
+}
+
+/// Reads the rest of a checkpoint directory: optimizer state, replay, loop state.
+pub fn read_training_state(dir: &Path) -> Result<(HostTensors, HostTensors, RunState)> {
+    let (optim, _) = HostTensors::load(&dir.join("optim.safetensors"))?;
+    let (replay, _) = HostTensors::load(&dir.join("replay.safetensors"))?;
+    let p = dir.join("state.json");
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    let state: RunState =
+        serde_json::from_str(&text).with_context(|| format!("{}", p.display()))?;
+    Ok((optim, replay, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngCore, SeedableRng};
+
+    #[test]
+    fn rng_state_round_trips_mid_stream() {
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        for _ in 0..37 {
+            rng.next_u32();
+        }
+        let mut back = RngState::of(&rng).restore().unwrap();
+        for _ in 0..10 {
+            assert_eq!(rng.next_u64(), back.next_u64());
+        }
+    }
+}

@@ -1,0 +1,151 @@
+//! The evaluation protocol (spec section 7, as PEARL).
+//!
+//! For each task: start with no context; run `n_prior` trajectories with z from the prior
+//! (resampled per trajectory), accumulating every transition as context; infer the posterior
+//! from the whole context and run one more trajectory with its mean. The score is the return
+//! of that last trajectory. Every trajectory is the *deployed* policy: for CSP the formula with
+//! the deterministic mask `p > 0.5` and the mean action (the std network is not used), for the
+//! neural actor its mean action. In single-task mode there is no context: one trajectory.
+//!
+//! Evaluation draws from its own RNG (seeded from the run seed and the iteration), so it never
+//! perturbs training and its numbers are reproducible.
+
+use crate::agent::PolicyModel;
+use crate::collect::{prior_z, rollout};
+use crate::context::Transition;
+use crate::host::ActMode;
+use anyhow::{Result, bail};
+use csp_envs::{Task, TaskFamily};
+use rand::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The outcome of the protocol on one task.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TaskEval {
+    /// Return of the posterior trajectory: the score.
+    pub final_return: f64,
+    /// Returns of the prior trajectories.
+    pub prior_returns: Vec<f64>,
+    /// Paths kept by the deployed mask of the posterior policy (summed over actions).
+    pub kept_paths: usize,
+    /// The posterior mean the final trajectory used (empty in single-task mode).
+    pub z: Vec<f32>,
+}
+
+/// Mean scores over a set of tasks.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EvalSummary {
+    /// Mean over tasks and runs of the final return.
+    pub mean_return: f64,
+    /// Mean final return of each task (over runs).
+    pub per_task: Vec<f64>,
+    /// Mean number of kept paths.
+    pub mean_kept_paths: f64,
+}
+
+/// Runs `n_prior` deployed trajectories with z from the prior and returns their transitions
+/// (the context) and returns. Nothing in single-task mode.
+pub fn prior_context(
+    model: &PolicyModel,
+    env: &mut dyn csp_envs::Env,
+    n_prior: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<Transition>, Vec<f64>)> {
+    let mut context = Vec::new();
+    let mut returns = Vec::new();
+    if model.encoder.is_none() {
+        return Ok((context, returns));
+    }
+    for _ in 0..n_prior {
+        let z = prior_z(model.latent_dim, rng);
+        let policy = model
+            .host_actor(Some(&z))?
+            .policy(ActMode::Deterministic, rng);
+        let seed = rng.next_u64();
+        let ep = rollout(env, &policy, seed, rng, |s| {
+            context.push(Transition {
+                obs: s.obs.to_vec(),
+                action: s.action.to_vec(),
+                reward: s.reward,
+                next_obs: s.next_obs.to_vec(),
+                terminated: s.terminated,
+            })
+        });
+        returns.push(ep.ret);
+    }
+    Ok((context, returns))
+}
+
+/// Rows of context for the encoder from transitions.
+pub fn transition_rows(model: &PolicyModel, context: &[Transition]) -> Result<Vec<f32>> {
+    let Some(enc) = &model.encoder else {
+        return Ok(Vec::new());
+    };
+    let layout = enc.layout();
+    let mut rows = Vec::with_capacity(context.len() * layout.width());
+    for t in context {
+        layout.push_row(&t.obs, &t.action, t.reward, &t.next_obs, &mut rows);
+    }
+    Ok(rows)
+}
+
+/// The protocol on the task `env` is set to.
+pub fn evaluate_task(
+    model: &PolicyModel,
+    env: &mut dyn csp_envs::Env,
+    n_prior: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<TaskEval> {
+    let (context, prior_returns) = prior_context(model, env, n_prior, rng)?;
+    let z = if model.encoder.is_some() {
+        if context.is_empty() {
+            bail!("evaluation needs at least one prior trajectory (eval_prior_trajectories = 0)");
+        }
+        let (mean, _) = model.posterior(&transition_rows(model, &context)?)?;
+        Some(mean)
+    } else {
+        None
+    };
+    let policy = model
+        .host_actor(z.as_deref())?
+        .policy(ActMode::Deterministic, rng);
+    let seed = rng.next_u64();
+    let ep = rollout(env, &policy, seed, rng, |_| {});
+    Ok(TaskEval {
+        final_return: ep.ret,
+        prior_returns,
+        kept_paths: policy.kept_paths(),
+        z: z.unwrap_or_default(),
+    })
+}
+
+/// The protocol on every task of `tasks`, `runs` times each, from RNG seed `seed`.
+pub fn evaluate_tasks(
+    model: &PolicyModel,
+    family: &dyn TaskFamily,
+    tasks: &[Task],
+    runs: usize,
+    n_prior: usize,
+    seed: u64,
+) -> Result<EvalSummary> {
+    let mut env = family.make_env()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut per_task = Vec::with_capacity(tasks.len());
+    let mut kept = 0.0;
+    for task in tasks {
+        env.set_task(task)?;
+        let mut sum = 0.0;
+        for _ in 0..runs {
+            let e = evaluate_task(model, env.as_mut(), n_prior, &mut rng)?;
+            sum += e.final_return;
+            kept += e.kept_paths as f64;
+        }
+        per_task.push(sum / runs as f64);
+    }
+    let n = tasks.len().max(1) as f64;
+    Ok(EvalSummary {
+        mean_return: per_task.iter().sum::<f64>() / n,
+        per_task,
+        mean_kept_paths: kept / (n * runs as f64),
+    })
+}

@@ -1,0 +1,294 @@
+//! One gradient step of CSP's soft actor-critic (spec sections 4 and 5, Algorithm 1 lines
+//! 14-26), for a whole meta-batch at once.
+//!
+//! Order, as the authors' code: encode the context and sample z; compute the Bellman target
+//! with the target critics and a fresh next action (Bernoulli masks); update the critics, and
+//! the encoder with the critic loss plus beta * KL; soft-update the targets; then the actor
+//! loss with z detached, `mask_samples` relaxed masks per task, through the *updated* critics.
+//!
+//! Gradients that cross between the hand-written critic backward and candle's autograd are
+//! joined with surrogate losses: the encoder minimises `sum(z * dL_critic/dz) + beta * KL`, the
+//! actor `alpha * mean(log pi) + sum(a * dL/da) + regularisers` with `dL/da = -d min(Q1,Q2)/da`
+//! computed by the critics' backward. Both have exactly the gradients of the real losses.
+
+use crate::actor::MaskMode;
+use crate::agent::Agent;
+use crate::noise::Noise;
+use crate::optim::clip_grad_norm;
+use crate::schedule::Schedule;
+use anyhow::{Result, bail};
+use candle_core::{DType, Tensor};
+
+/// A meta-batch on the device.
+#[derive(Debug)]
+pub struct StepBatch {
+    /// `[T, B, n]`.
+    pub obs: Tensor,
+    /// `[T, B, A]`.
+    pub actions: Tensor,
+    /// `[T * B, 1]`.
+    pub rewards: Tensor,
+    /// `[T, B, n]`.
+    pub next_obs: Tensor,
+    /// `[T * B, 1]`, 1 for a true terminal.
+    pub terminated: Tensor,
+    /// `[T, C, width]` encoder context (`None` in single-task mode).
+    pub context: Option<Tensor>,
+}
+
+/// Hyperparameters of the step that are not network shapes.
+#[derive(Clone, Copy, Debug)]
+pub struct StepParams {
+    pub discount: f64,
+    pub reward_scale: f64,
+    pub alpha: f64,
+    pub target_tau: f64,
+    pub kl_weight: f64,
+    pub mask_samples: usize,
+    pub grad_clip: f64,
+}
+
+/// Scalar results of one step, for the metrics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepStats {
+    pub q_loss: f64,
+    /// The SAC part of the actor loss, `mean(alpha log pi - min Q)`.
+    pub actor_loss: f64,
+    pub kl: f64,
+    pub penalty: f64,
+    pub select: f64,
+    pub expected_l0: f64,
+    pub log_pi: f64,
+    pub q_mean: f64,
+    pub actor_grad_norm: f64,
+}
+
+impl StepStats {
+    pub const NAMES: [&'static str; 9] = [
+        "q_loss",
+        "actor_loss",
+        "kl",
+        "penalty",
+        "select_loss",
+        "expected_l0",
+        "log_pi",
+        "q_mean",
+        "actor_grad_norm",
+    ];
+
+    pub fn values(&self) -> [f64; 9] {
+        [
+            self.q_loss,
+            self.actor_loss,
+            self.kl,
+            self.penalty,
+            self.select,
+            self.expected_l0,
+            self.log_pi,
+            self.q_mean,
+            self.actor_grad_norm,
+        ]
+    }
+
+    /// The first non-finite value's name, if any.
+    pub fn non_finite(&self) -> Option<&'static str> {
+        Self::NAMES
+            .iter()
+            .zip(self.values())
+            .find(|(_, v)| !v.is_finite())
+            .map(|(n, _)| *n)
+    }
+}
+
+/// `[S * T * B, n + A + L]` critic inputs: `obs: [S*T*B, n]`, `actions: [S*T*B, A]`, `z: [T, L]`
+/// repeated over the `S` samples and `B` states.
+fn critic_input(
+    obs: &Tensor,
+    actions: &Tensor,
+    z: Option<&Tensor>,
+    samples: usize,
+    per_task: usize,
+) -> Result<Tensor> {
+    match z {
+        None => Ok(Tensor::cat(&[obs, actions], 1)?),
+        Some(z) => {
+            let (t, l) = z.dims2()?;
+            let zr = z
+                .unsqueeze(0)?
+                .unsqueeze(2)?
+                .broadcast_as((samples, t, per_task, l))?
+                .reshape((samples * t * per_task, l))?;
+            Ok(Tensor::cat(&[obs, actions, &zr], 1)?)
+        }
+    }
+}
+
+impl Agent {
+    /// One gradient step on `batch` under the schedule's temperature and L0 target.
+    pub fn train_step(
+        &mut self,
+        batch: &StepBatch,
+        p: &StepParams,
+        sched: Schedule,
+        noise: &mut Noise,
+    ) -> Result<StepStats> {
+        let (t, b, n) = batch.obs.dims3()?;
+        let a = self.model.action_dim;
+        let rows = t * b;
+        let obs = batch.obs.reshape((rows, n))?;
+        let actions = batch.actions.reshape((rows, a))?;
+        let next_obs_flat = batch.next_obs.reshape((rows, n))?;
+
+        // Context -> posterior -> z (tracked for the encoder's gradient).
+        let (z, kl) = match (&self.model.encoder, &batch.context) {
+            (Some(enc), Some(ctx)) => {
+                let post = enc.posterior(ctx, true)?;
+                let eps = noise.normal(&[t, enc.latent_dim()])?;
+                (Some(post.sample(&eps)?), Some(post.kl_sum()?))
+            }
+            (None, None) => (None, None),
+            _ => bail!(
+                "train step: context given = {}, encoder present = {}",
+                batch.context.is_some(),
+                self.model.encoder.is_some()
+            ),
+        };
+        let z_d = z.as_ref().map(Tensor::detach);
+
+        // Bellman target, no gradients anywhere.
+        let next = self.model.actor.sample(
+            &batch.next_obs,
+            z_d.as_ref(),
+            MaskMode::Sampled,
+            noise,
+            false,
+            &self.reg,
+            sched.l0_target,
+        )?;
+        let x_next = critic_input(&next_obs_flat, &next.actions, z_d.as_ref(), 1, b)?;
+        let soft_next =
+            (self.critic.target_min(&x_next)? - (next.log_pi.unsqueeze(1)? * p.alpha)?)?;
+        let not_done = batch.terminated.affine(-1.0, 1.0)?;
+        let y = ((&batch.rewards * p.reward_scale)? + ((not_done * soft_next)? * p.discount)?)?;
+
+        // Critic loss: mean (Q1 - y)^2 + mean (Q2 - y)^2.
+        let x = critic_input(&obs, &actions, z_d.as_ref(), 1, b)?;
+        let (q1, tape1) = self.critic.q1.forward_taped(&x)?;
+        let (q2, tape2) = self.critic.q2.forward_taped(&x)?;
+        let e1 = (&q1 - &y)?;
+        let e2 = (&q2 - &y)?;
+        let q_loss = (e1.sqr()?.mean_all()? + e2.sqr()?.mean_all()?)?;
+        let scale = 2.0 / rows as f64;
+        let want_dz = z.is_some();
+        let (g1, dx1) = self
+            .critic
+            .q1
+            .backward(&tape1, &(e1 * scale)?, true, want_dz)?;
+        let (g2, dx2) = self
+            .critic
+            .q2
+            .backward(&tape2, &(e2 * scale)?, true, want_dz)?;
+        drop((tape1, tape2));
+
+        // Encoder: critic loss through z, plus beta * KL.
+        if let (Some(z), Some(kl), Some(opt)) = (&z, &kl, &mut self.opt_encoder) {
+            let l = z.dim(1)?;
+            let dx = (dx1.expect("asked for") + dx2.expect("asked for"))?;
+            let dz = dx.narrow(1, n + a, l)?.reshape((t, b, l))?.sum(1)?;
+            let surrogate = ((z * dz)?.sum_all()? + (kl * p.kl_weight)?)?;
+            opt.step_store(&surrogate.backward()?)?;
+        }
+        let critic_grads: Vec<Option<Tensor>> = g1
+            .expect("asked for")
+            .into_iter()
+            .chain(g2.expect("asked for"))
+            .flat_map(|(w, b)| [Some(w), Some(b)])
+            .collect();
+        self.opt_critic.step(&critic_grads)?;
+        self.critic.soft_update(p.target_tau)?;
+
+        // Actor loss through the updated critics, z detached.
+        let mode = match self.model.actor {
+            crate::actor::Actor::Symbolic(_) => MaskMode::Relaxed {
+                samples: p.mask_samples,
+                tau: sched.temperature,
+            },
+            crate::actor::Actor::Mlp(_) => MaskMode::Sampled,
+        };
+        let out = self.model.actor.sample(
+            &batch.obs,
+            z_d.as_ref(),
+            mode,
+            noise,
+            true,
+            &self.reg,
+            sched.l0_target,
+        )?;
+        let s = out.samples;
+        let m = s * rows;
+        let obs_rep = obs
+            .unsqueeze(0)?
+            .broadcast_as((s, rows, n))?
+            .reshape((m, n))?;
+        let xa = critic_input(&obs_rep, &out.actions.detach(), z_d.as_ref(), s, b)?;
+        let (qa1, ta1) = self.critic.q1.forward_taped(&xa)?;
+        let (qa2, ta2) = self.critic.q2.forward_taped(&xa)?;
+        let min_q = qa1.minimum(&qa2)?;
+        let pick1 = qa1.le(&qa2)?.to_dtype(DType::F32)?;
+        let pick2 = pick1.affine(-1.0, 1.0)?;
+        let k = -1.0 / m as f64;
+        let (_, da1) = self.critic.q1.backward(&ta1, &(pick1 * k)?, false, true)?;
+        let (_, da2) = self.critic.q2.backward(&ta2, &(pick2 * k)?, false, true)?;
+        drop((ta1, ta2));
+        let d_actions = (da1.expect("asked for") + da2.expect("asked for"))?.narrow(1, n, a)?;
+        let log_pi_mean = out.log_pi.mean_all()?;
+        let sac_loss = ((&log_pi_mean * p.alpha)? - min_q.mean_all()?)?;
+        let reg = out.reg.expect("tracked forward");
+        let surrogate =
+            (((&log_pi_mean * p.alpha)? + (&out.actions * d_actions)?.sum_all()?)? + &reg.total)?;
+        let grads = surrogate.backward()?;
+        let mut actor_grads: Vec<Option<Tensor>> = self
+            .opt_actor
+            .params()
+            .iter()
+            .map(|(_, v)| grads.get(v.as_tensor()).cloned())
+            .collect();
+        let grad_norm = clip_grad_norm(&mut actor_grads, p.grad_clip)?;
+        self.opt_actor.step(&actor_grads)?;
+        if let crate::actor::Actor::Symbolic(sym) = &self.model.actor {
+            sym.params.project()?;
+        }
+
+        let zero = || Tensor::zeros((), DType::F32, batch.obs.device());
+        let kl_v = match &kl {
+            Some(k) => k.clone(),
+            None => zero()?,
+        };
+        let scalars = Tensor::stack(
+            &[
+                q_loss,
+                sac_loss,
+                kl_v,
+                reg.penalty,
+                reg.select,
+                reg.expected_l0,
+                log_pi_mean,
+                q1.mean_all()?,
+            ],
+            0,
+        )?
+        .to_dtype(DType::F64)?
+        .to_vec1::<f64>()?;
+        Ok(StepStats {
+            q_loss: scalars[0],
+            actor_loss: scalars[1],
+            kl: scalars[2],
+            penalty: scalars[3],
+            select: scalars[4],
+            expected_l0: scalars[5],
+            log_pi: scalars[6],
+            q_mean: scalars[7],
+            actor_grad_norm: grad_norm,
+        })
+    }
+}

@@ -1,0 +1,7 @@
+//! The symbolic network of CSP in candle: the operators ([`ops`], twins of
+//! `csp_runtime::ops`), the batched network ([`network`]) and where its parameters come from
+//! ([`params`]: the generator and selector of z, or free parameters in single-task mode).
+
+pub mod network;
+pub mod ops;
+pub mod params;
