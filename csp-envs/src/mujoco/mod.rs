@@ -54,3 +54,23 @@ fn names(pairs: &[(&str, &str)]) -> (Vec<String>, Vec<String>) {
         .map(|(n, l)| (n.to_string(), l.to_string()))
         .unzip()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pow2_is_c_pow_not_a_multiplication() {
+        // numpy: np.float64(-1.3275170599102342) ** 2 == 1.7623015443527124, while
+        // x * x == 1.7623015443527121 (glibc's pow is not correctly rounded here).
+        let x = -1.3275170599102342_f64;
+        assert_eq!(pow2(x), 1.7623015443527124);
+        assert_eq!(x * x, 1.7623015443527121);
+    }
+
+    #[test]
+    fn sum_of_squares_adds_left_to_right() {
+        let a = [0.1, 0.7, -0.3];
+        assert_eq!(sum_of_squares(&a), ((0.1 * 0.1) + 0.7 * 0.7) + 0.3 * 0.3);
+    }
+}

@@ -17,7 +17,8 @@
 //! values: `1.0` everywhere is the nominal model, a user can read "this body is 2.1x heavier",
 //! and the same task applies to the model no matter what else changed. In JSON:
 //! `{"body_mass": [..], "body_inertia": [[..3], ..], "dof_damping": [..], "geom_friction":
-//! [[..3], ..]}`; an array left out means all ones, so `{}` is the nominal model.
+//! [[..3], ..]}`, all four required (an empty or partial task is an error, like a misspelt
+//! field; the nominal model is all ones).
 //! The sampler draws the exponents from one ChaCha8 stream per seed, array by array in the order
 //! above, row-major, train tasks first.
 
@@ -62,90 +63,86 @@ impl Dynamics {
     }
 }
 
-/// A params task: the multipliers, each array optional (absent = all ones).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// A params task: the multipliers of the four arrays.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DynamicsTask {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub body_mass: Option<Vec<f64>>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub body_inertia: Option<Vec<[f64; 3]>>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dof_damping: Option<Vec<f64>>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub geom_friction: Option<Vec<[f64; 3]>>,
+    pub body_mass: Vec<f64>,
+    pub body_inertia: Vec<[f64; 3]>,
+    pub dof_damping: Vec<f64>,
+    pub geom_friction: Vec<[f64; 3]>,
 }
 
 impl DynamicsTask {
-    /// The task with every array given.
     pub fn from_multipliers(m: Dynamics) -> Self {
         Self {
-            body_mass: Some(m.body_mass),
-            body_inertia: Some(m.body_inertia),
-            dof_damping: Some(m.dof_damping),
-            geom_friction: Some(m.geom_friction),
+            body_mass: m.body_mass,
+            body_inertia: m.body_inertia,
+            dof_damping: m.dof_damping,
+            geom_friction: m.geom_friction,
         }
+    }
+
+    /// All multipliers one: the nominal model.
+    pub fn nominal(shape: DynamicsShape) -> Self {
+        Self::from_multipliers(Dynamics::ones(shape))
     }
 
     pub fn to_task(&self) -> Task {
         Task::from_params(self)
     }
 
-    /// Parses and checks a task for `family`, whose model has `shape`: lengths must match and
-    /// every multiplier must be finite and positive. Returns the full multiplier set.
+    /// Parses and checks a task for `family`, whose model has `shape`: all four arrays, of the
+    /// model's lengths, every multiplier finite and positive.
     pub fn validate(
         task: &Task,
         family: &'static str,
         shape: DynamicsShape,
     ) -> Result<Dynamics, EnvError> {
         let t: DynamicsTask = task.parse(family)?;
-        let mut m = Dynamics::ones(shape);
-        if let Some(v) = checked(family, "body_mass", t.body_mass, shape.nbody, |x| {
-            std::slice::from_ref(x)
-        })? {
-            m.body_mass = v;
-        }
-        if let Some(v) = checked(family, "body_inertia", t.body_inertia, shape.nbody, |r| r)? {
-            m.body_inertia = v;
-        }
-        if let Some(v) = checked(family, "dof_damping", t.dof_damping, shape.nv, |x| {
-            std::slice::from_ref(x)
-        })? {
-            m.dof_damping = v;
-        }
-        if let Some(v) = checked(family, "geom_friction", t.geom_friction, shape.ngeom, |r| r)? {
-            m.geom_friction = v;
-        }
-        Ok(m)
+        let scalar = |x: &f64| std::slice::from_ref(x).to_vec();
+        let row = |r: &[f64; 3]| r.to_vec();
+        checked(family, "body_mass", &t.body_mass, shape.nbody, scalar)?;
+        checked(family, "body_inertia", &t.body_inertia, shape.nbody, row)?;
+        checked(family, "dof_damping", &t.dof_damping, shape.nv, scalar)?;
+        checked(family, "geom_friction", &t.geom_friction, shape.ngeom, row)?;
+        Ok(Dynamics {
+            body_mass: t.body_mass,
+            body_inertia: t.body_inertia,
+            dof_damping: t.dof_damping,
+            geom_friction: t.geom_friction,
+        })
     }
 }
 
-/// `given` if its length is `expected` and every number in it is finite and positive.
+/// Checks that `given` has `expected` entries and that every number is finite and positive.
 fn checked<T>(
     family: &'static str,
     field: &str,
-    given: Option<Vec<T>>,
+    given: &[T],
     expected: usize,
-    numbers: impl Fn(&T) -> &[f64],
-) -> Result<Option<Vec<T>>, EnvError> {
-    let Some(v) = given else { return Ok(None) };
-    if v.len() != expected {
+    numbers: impl Fn(&T) -> Vec<f64>,
+) -> Result<(), EnvError> {
+    if given.len() != expected {
         return Err(EnvError::WrongLength {
             context: format!("{family} task field `{field}`"),
             what: "entries",
             expected,
-            got: v.len(),
+            got: given.len(),
         });
     }
-    for (i, row) in v.iter().enumerate() {
-        if let Some(x) = numbers(row).iter().find(|x| !(x.is_finite() && **x > 0.0)) {
+    for (i, row) in given.iter().enumerate() {
+        if let Some(x) = numbers(row)
+            .into_iter()
+            .find(|x| !(x.is_finite() && *x > 0.0))
+        {
             return Err(EnvError::BadTask {
                 family,
                 message: format!("`{field}`[{i}] is {x}: multipliers must be finite and positive"),
             });
         }
     }
-    Ok(Some(v))
+    Ok(())
 }
 
 /// Draws one task's multipliers.
