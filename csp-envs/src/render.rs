@@ -217,10 +217,15 @@ fn temp_file_for(path: &Path) -> Result<tempfile::NamedTempFile, RenderError> {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    tempfile::Builder::new()
-        .prefix(".csp-render-")
-        .tempfile_in(dir)
-        .map_err(io_err(path))
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".csp-render-");
+    // Readable by others like any file the user writes (temporary files default to 0600).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    builder.tempfile_in(dir).map_err(io_err(path))
 }
 
 fn persist(tmp: tempfile::NamedTempFile, path: &Path) -> Result<(), RenderError> {
