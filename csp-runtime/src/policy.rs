@@ -3,7 +3,24 @@
 //!
 //! The action for dimension `i` is `low_i + (tanh(f_i(obs)) + 1) / 2 * (high_i - low_i)`, where
 //! `f_i` is `actions[i]`: exactly what the trained network's mean action is.
+//!
+//! A controller's path through the crate:
+//!
+//! ```
+//! use csp_runtime::Policy;
+//! let text = "version: 1\n\
+//!             obs x0: pole_angle in [-0.42, 0.42]\n\
+//!             obs x1: pole_velocity\n\
+//!             a0 = tanh(2.5*x0 + 0.4*sin(x1))\n";
+//! let policy = Policy::parse(text)?;
+//! let mut program = policy.compile::<f32>()?;
+//! let mut action = [0.0f32];
+//! program.act_checked(&[0.1, -0.3], &mut action)?;
+//! assert!((action[0] - libm::tanhf(0.25 + 0.4 * libm::sinf(-0.3))).abs() < 1e-6);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
+use crate::error::{ParseError, PolicyError};
 use crate::expr::Expr;
 use crate::ops::Real;
 use alloc::string::String;
@@ -42,7 +59,62 @@ pub struct Policy {
     pub actions: Vec<Expr>,
 }
 
+impl Metadata {
+    /// Metadata for `obs_dim` unnamed (`x0`, `x1`, ...), unbounded observations and
+    /// `action_dim` actions in `[-1, 1]`; no family, context or task parameters.
+    pub fn unbounded(obs_dim: usize, action_dim: usize) -> Self {
+        Self {
+            family: None,
+            obs_names: (0..obs_dim).map(|i| alloc::format!("x{i}")).collect(),
+            obs_low: alloc::vec![f64::NEG_INFINITY; obs_dim],
+            obs_high: alloc::vec![f64::INFINITY; obs_dim],
+            action_low: alloc::vec![-1.0; action_dim],
+            action_high: alloc::vec![1.0; action_dim],
+            z: None,
+            task: Vec::new(),
+        }
+    }
+}
+
 impl Policy {
+    /// Parses the text format (see [`crate::text`]); the result is valid and canonical.
+    pub fn parse(text: &str) -> Result<Policy, ParseError> {
+        crate::text::parse_policy(text)
+    }
+
+    /// The text format of the policy. For a valid policy, `Policy::parse` of it gives back
+    /// `self.canonical()` (so `self` itself when it is canonical).
+    pub fn to_text(&self) -> String {
+        let mut out = String::new();
+        crate::text::write_policy(&mut out, self);
+        out
+    }
+
+    /// Parses the JSON format (see [`crate::json`]); the result is valid, and exactly the tree
+    /// written (not canonicalised).
+    pub fn from_json(text: &str) -> Result<Policy, PolicyError> {
+        crate::json::from_json(text.as_bytes())
+    }
+
+    /// [`Policy::from_json`] from bytes (invalid UTF-8 is a JSON syntax error).
+    pub fn from_json_slice(bytes: &[u8]) -> Result<Policy, PolicyError> {
+        crate::json::from_json(bytes)
+    }
+
+    /// The JSON format of the policy, pretty-printed. For a valid policy,
+    /// `Policy::from_json` of it gives back `self` exactly.
+    pub fn to_json(&self) -> String {
+        crate::json::to_json(self)
+    }
+
+    /// The same policy with every formula in canonical form ([`Expr::canonical`]).
+    pub fn canonical(&self) -> Policy {
+        Policy {
+            meta: self.meta.clone(),
+            actions: self.actions.iter().map(Expr::canonical).collect(),
+        }
+    }
+
     /// Number of observation values the policy reads.
     pub fn obs_dim(&self) -> usize {
         self.meta.obs_names.len()
@@ -74,4 +146,11 @@ pub fn output_transform<T: Real>(f: T, low: f64, high: f64) -> T {
     }
     let (lo, hi) = (T::from_f64(low), T::from_f64(high));
     lo + (t + T::ONE) * T::from_f64(0.5) * (hi - lo)
+}
+
+impl core::fmt::Display for Policy {
+    /// The text format ([`Policy::to_text`]).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.to_text())
+    }
 }

@@ -1,0 +1,40 @@
+//! Named limits on what the parsers accept.
+//!
+//! Every limit exists so that no input, however large or adversarial, can make the runtime
+//! overflow its stack, allocate without bound, or take unbounded time. They are far above what a
+//! pruned CSP network produces (architecture A gives trees of depth about 14 and a few dozen nodes
+//! per action), and both formats enforce the same values, so a policy accepted by one format can
+//! always be written in the other.
+
+/// Deepest expression tree accepted, counted in nodes from a formula's root to its deepest leaf
+/// (the leaf itself included; `tanh` is not counted), and also the deepest nesting of
+/// parentheses and calls in the text format.
+///
+/// 48 keeps recursion in the tree evaluator, the compiler, `Drop`, `Clone` and `PartialEq` shallow,
+/// and keeps the JSON form (two JSON levels per tree level) under serde_json's own nesting limit
+/// of 128.
+pub const MAX_DEPTH: usize = 48;
+
+/// Most action dimensions (formulas) in one policy.
+pub const MAX_ACTIONS: usize = 64;
+
+/// Most observation variables in one policy (`x0` .. `x1023`).
+pub const MAX_OBS: usize = 1024;
+
+/// Most expression nodes in one policy, all formulas together.
+pub const MAX_NODES: usize = 1 << 16;
+
+/// Most values in the task context `z`.
+pub const MAX_Z: usize = 256;
+
+/// Most named task parameters.
+pub const MAX_TASK_PARAMS: usize = 256;
+
+/// Longest name (family, observation, task parameter), in bytes.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// Longest text policy accepted, in bytes.
+pub const MAX_TEXT_LEN: usize = 1 << 20;
+
+/// Longest JSON policy accepted, in bytes.
+pub const MAX_JSON_LEN: usize = 4 << 20;
