@@ -10,9 +10,13 @@
 //! network's forward pass -> [`print`] (JSON through csp-runtime, Rust, LaTeX, text).
 //! [`stats`] summarises many tasks of a run like the paper's tables.
 
+pub mod context;
 pub mod domain;
+pub mod export;
 pub mod interval;
+pub mod model;
 pub mod print;
 pub mod prune;
 pub mod simplify;
+pub mod stats;
 pub mod verify;

@@ -31,6 +31,64 @@ pub struct Document<'a> {
     pub domain: Vec<Interval>,
 }
 
+/// An output format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// csp-runtime's JSON format.
+    Json,
+    /// A `no_std` Rust module.
+    Rust,
+    /// LaTeX equations.
+    Latex,
+    /// The terminal report (also csp-runtime's text format).
+    Text,
+}
+
+impl Format {
+    /// The format a file name's extension implies: `.json`, `.rs`, `.tex`, `.txt`.
+    pub fn from_extension(path: &std::path::Path) -> Option<Format> {
+        match path.extension()?.to_str()? {
+            "json" => Some(Format::Json),
+            "rs" => Some(Format::Rust),
+            "tex" => Some(Format::Latex),
+            "txt" => Some(Format::Text),
+            _ => None,
+        }
+    }
+
+    /// The file extension of the format.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Rust => "rs",
+            Format::Latex => "tex",
+            Format::Text => "txt",
+        }
+    }
+}
+
+/// Prints `doc` in `format`; `latex_names` are the family's LaTeX spellings of the
+/// observations.
+pub fn render(
+    doc: &Document<'_>,
+    format: Format,
+    rust_opts: rust::RustOptions,
+    latex_names: &[String],
+) -> String {
+    match format {
+        Format::Json => {
+            let mut s = doc.policy.to_json();
+            if !s.ends_with('\n') {
+                s.push('\n');
+            }
+            s
+        }
+        Format::Rust => rust::print(doc, rust_opts),
+        Format::Latex => latex::print(doc, latex_names),
+        Format::Text => text::print(doc),
+    }
+}
+
 /// How tightly a printed expression binds, weakest first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Prec {

@@ -66,14 +66,12 @@ pub fn formula_lines(doc: &Document<'_>) -> Vec<String> {
     lines
 }
 
-/// The terminal report: title, facts, observation domain, formulas.
+/// The text output: the facts, the observation domain and the formulas with the family's
+/// names as `#` comment lines, then the policy in csp-runtime's text format, so the whole
+/// output is both a report and a file `csp_runtime::Policy::parse` reads.
 pub fn print(doc: &Document<'_>) -> String {
-    let mut out = format!("CSP policy: {}\n", doc.title);
-    for fact in &doc.facts {
-        out.push_str("  ");
-        out.push_str(fact);
-        out.push('\n');
-    }
+    let mut lines = vec![format!("CSP policy: {}", doc.title)];
+    lines.extend(doc.facts.iter().cloned());
     let names = names(doc);
     if doc.domain.len() == names.len() && !names.is_empty() {
         let ranges: Vec<String> = names
@@ -81,25 +79,32 @@ pub fn print(doc: &Document<'_>) -> String {
             .zip(&doc.domain)
             .map(|(n, d)| format!("{n} in [{}, {}]", short(d.lo), short(d.hi)))
             .collect();
-        out.push_str(&format!("  simplified exactly on: {}\n", ranges.join(", ")));
+        lines.push(format!("simplified exactly on: {}", ranges.join(", ")));
     }
-    out.push('\n');
-    for line in formula_lines(doc) {
-        out.push_str(&line);
-        out.push('\n');
-    }
+    lines.push(String::new());
+    lines.extend(formula_lines(doc));
     let guarded: Vec<&str> = Op::ALL
         .into_iter()
         .filter(|op| super::is_guarded(*op) && doc.policy.actions.iter().any(|e| uses(e, *op)))
         .map(|op| op.name())
         .collect();
     if !guarded.is_empty() {
-        out.push_str(&format!(
-            "\n{}: regularized operators (clamped factors, guarded denominators; see \
-             csp_runtime::ops)\n",
+        lines.push(format!(
+            "{}: regularized operators (clamped factors, guarded denominators; see \
+             csp_runtime::ops)",
             guarded.join(", ")
         ));
     }
+    let mut out = String::new();
+    for line in lines {
+        out.push('#');
+        if !line.is_empty() {
+            out.push(' ');
+            out.push_str(&line.replace(['\n', '\r'], " "));
+        }
+        out.push('\n');
+    }
+    out.push_str(&doc.policy.to_text());
     out
 }
 

@@ -1,0 +1,490 @@
+//! The pipeline for one task: z -> parameters -> pruned trees -> simplified, verified policy.
+//!
+//! [`export_task`] runs every stage and returns an [`Exported`] policy with the facts a printer
+//! shows (paths, operations, domain, verification); it refuses ([`ExportError`]) rather than
+//! return a formula that does not match the network.
+//!
+//! Order of the stages, and why:
+//! 1. prune each action's network ([`crate::prune`]);
+//! 2. roll out the task with the pruned formula (and at random) to learn the observation
+//!    range where the family gives no bound ([`crate::domain`]);
+//! 3. simplify on that box ([`crate::simplify`]);
+//! 4. optionally round the constants for reading ([`Digits`]);
+//! 5. verify the final formula, as printed, against the network's own forward pass on states
+//!    drawn from the box and on the rollout states ([`crate::verify`]).
+
+use crate::domain::{self, Domain, RolloutOptions};
+use crate::model::SymbolicModel;
+use crate::print::Document;
+use crate::prune::{self, NetworkParams, PruneError, PruneOptions};
+use crate::simplify;
+use crate::stats::{self, OpCount};
+use crate::verify::{self, Comparison, VerifyError};
+use csp_envs::{EnvError, Task};
+use csp_runtime::Expr;
+use csp_runtime::policy::{Metadata, Policy, output_transform};
+
+/// How constants are printed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Digits {
+    /// Every constant exactly (shortest decimal that reads back to the same f64).
+    Exact,
+    /// Rounded to this many significant digits (the rounded formula is what is verified).
+    Fixed(usize),
+    /// The fewest significant digits (3 to 17) whose formula stays within
+    /// [`AUTO_DIGITS_BUDGET`] of the exact one on every verification state.
+    Auto,
+}
+
+/// Auto digits may change the formula's values by at most this (verify's error measure), a
+/// hundredth of the default tolerance, so rounding never eats the verification margin.
+pub const AUTO_DIGITS_BUDGET: f64 = 1e-7;
+
+/// Everything that can be tuned about one export.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExportOptions {
+    pub prune: PruneOptions,
+    pub digits: Digits,
+    /// Largest accepted verification error.
+    pub tolerance: f64,
+    /// States drawn uniformly from the domain box for verification.
+    pub box_states: usize,
+    /// At most this many rollout states are verified (evenly subsampled).
+    pub max_rollout_states: usize,
+    pub rollouts: RolloutOptions,
+}
+
+impl Default for ExportOptions {
+    fn default() -> Self {
+        Self {
+            prune: PruneOptions::default(),
+            digits: Digits::Exact,
+            tolerance: verify::DEFAULT_TOLERANCE,
+            box_states: 4096,
+            max_rollout_states: 4096,
+            rollouts: RolloutOptions::default(),
+        }
+    }
+}
+
+/// The task to export for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TaskInput {
+    /// The task context (empty in single-task mode).
+    pub z: Vec<f32>,
+    /// The task's parameters, if known (metadata, and the task the rollouts run).
+    pub task: Option<Task>,
+    /// Tasks to roll out when `task` is unknown (e.g. the run's test tasks).
+    pub fallback_tasks: Vec<Task>,
+    pub label: Option<String>,
+    /// Observations of the context transitions (row-major), verified too.
+    pub context_states: Vec<f64>,
+}
+
+/// What pruning and simplification made of one action dimension.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionSummary {
+    /// Selected paths (p > 0.5), flat weight indices.
+    pub selected: Vec<usize>,
+    /// Paths kept in the formula.
+    pub kept: usize,
+    /// Operations of the final formula, tanh included.
+    pub ops: OpCount,
+    /// Operations of the pruned formula before simplification.
+    pub ops_pruned: OpCount,
+}
+
+/// A verified closed-form policy with the facts of its export.
+#[derive(Clone, Debug)]
+pub struct Exported {
+    pub policy: Policy,
+    pub title: String,
+    pub actions: Vec<ActionSummary>,
+    pub n_paths: usize,
+    pub domain: Domain,
+    pub box_check: Comparison,
+    pub rollout_check: Comparison,
+    pub context_check: Comparison,
+    /// Largest difference of the f32 evaluation from the f64 one (verify's measure).
+    pub f32_deviation: f64,
+    /// Significant digits the constants were rounded to, if any.
+    pub digits: Option<usize>,
+    /// What the rollouts ran on.
+    pub rollout_note: String,
+    pub tolerance: f64,
+    /// The family's LaTeX spellings of the observations.
+    pub obs_latex: Vec<String>,
+}
+
+/// Why a task could not be exported.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// The task input or the model does not fit (dimensions, values, family).
+    #[error("{0}")]
+    Input(String),
+    #[error("model: {0:#}")]
+    Model(anyhow::Error),
+    #[error("action {action}: {source}")]
+    Prune { action: usize, source: PruneError },
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    #[error("{0}")]
+    Verify(#[from] VerifyError),
+    /// csp-runtime rejected or misread the formula (a bug on one side or the other).
+    #[error("csp-runtime: {0}")]
+    Runtime(String),
+}
+
+/// Evenly spaced rows of `states` (row-major, `dim` values), at most `max`.
+fn subsample(states: &[f64], dim: usize, max: usize) -> Vec<f64> {
+    let n = states.len() / dim.max(1);
+    if n <= max {
+        return states.to_vec();
+    }
+    (0..max)
+        .flat_map(|k| {
+            let row = k * n / max;
+            states[row * dim..(row + 1) * dim].iter().copied()
+        })
+        .collect()
+}
+
+fn check(
+    model: &dyn SymbolicModel,
+    z: &[f32],
+    exprs: &[Expr],
+    states: &[f64],
+) -> Result<Comparison, ExportError> {
+    let dim = model.obs_dim();
+    let n = states.len() / dim.max(1);
+    let network = model
+        .deterministic_forward_f64(z, states, n)
+        .map_err(ExportError::Model)?;
+    if network.len() != n * exprs.len() {
+        return Err(ExportError::Input(format!(
+            "model: the forward pass returned {} values for {n} states and {} actions",
+            network.len(),
+            exprs.len()
+        )));
+    }
+    Ok(verify::compare(exprs, states, dim, &network))
+}
+
+/// Exports the policy of one task.
+pub fn export_task(
+    model: &dyn SymbolicModel,
+    input: &TaskInput,
+    opts: &ExportOptions,
+) -> Result<Exported, ExportError> {
+    let family_name = model.family().to_string();
+    let family = csp_envs::family(&family_name)?;
+    let spec = family.spec();
+    let (n, a) = (model.obs_dim(), model.action_dim());
+    if spec.obs_dim != n || spec.action_dim != a {
+        return Err(ExportError::Input(format!(
+            "model: {n} observations and {a} actions, but family {family_name} has {} and {}",
+            spec.obs_dim, spec.action_dim
+        )));
+    }
+    if model.latent_dim() > 0 && input.z.len() != model.latent_dim() {
+        return Err(ExportError::Input(format!(
+            "z: expected {} values, got {}",
+            model.latent_dim(),
+            input.z.len()
+        )));
+    }
+    if let Some(i) = input.z.iter().position(|v| !v.is_finite()) {
+        return Err(ExportError::Input(format!(
+            "z[{i}] is {}, expected a finite number",
+            input.z[i]
+        )));
+    }
+    if input.context_states.len() % n.max(1) != 0 {
+        return Err(ExportError::Input(format!(
+            "context states: {} values is not a whole number of {n}-value observations",
+            input.context_states.len()
+        )));
+    }
+
+    // 1. Prune.
+    let params = model
+        .symbolic_params(&input.z)
+        .map_err(ExportError::Model)?;
+    if params.len() != a {
+        return Err(ExportError::Input(format!(
+            "model: {} parameter sets for {a} actions",
+            params.len()
+        )));
+    }
+    let arch = model.arch();
+    let mut pruned = Vec::with_capacity(a);
+    for (action, p) in params.iter().enumerate() {
+        let net = NetworkParams {
+            weights: &p.weights,
+            biases: &p.biases,
+            probs: &p.probs,
+        };
+        pruned.push(
+            prune::prune(arch, net, opts.prune)
+                .map_err(|source| ExportError::Prune { action, source })?,
+        );
+    }
+    let raw: Vec<Expr> = pruned.iter().map(|p| p.expr.clone()).collect();
+
+    // 2. Rollouts and the domain.
+    let (low, high) = (spec.action_low.clone(), spec.action_high.clone());
+    let act = |obs: &[f64], out: &mut [f64]| {
+        for (i, e) in raw.iter().enumerate() {
+            out[i] = output_transform(e.eval(obs), low[i], high[i]);
+        }
+    };
+    let (tasks, rollout_note): (Vec<&Task>, String) = match &input.task {
+        Some(t) => (vec![t], "the context's task".into()),
+        None => (
+            input.fallback_tasks.iter().collect(),
+            format!(
+                "{} test tasks of the run (the context names no task)",
+                input.fallback_tasks.len()
+            ),
+        ),
+    };
+    let mut rollout = Vec::new();
+    for (k, task) in tasks.iter().enumerate() {
+        let mut r = opts.rollouts;
+        r.seed = r.seed.wrapping_add(1000 * k as u64);
+        rollout.extend(domain::rollout_states(family.as_ref(), task, &act, r)?);
+    }
+    let mut observed = input.context_states.clone();
+    observed.extend_from_slice(&rollout);
+    let domain = Domain::new(&spec.obs_low, &spec.obs_high, &observed)
+        .map_err(|e| ExportError::Input(format!("domain: {e}")))?;
+
+    // 3. Simplify.
+    let simplified: Vec<Expr> = raw
+        .iter()
+        .map(|e| simplify::simplify(e, &domain.ranges))
+        .collect();
+
+    // 4. Digits.
+    let box_states = domain.sample(opts.box_states, opts.rollouts.seed ^ 0xb0c5);
+    let rollout_states = subsample(&rollout, n, opts.max_rollout_states);
+    let context_states = subsample(&input.context_states, n, opts.max_rollout_states);
+    let all_states: Vec<f64> = [&box_states[..], &rollout_states, &context_states].concat();
+    let (actions, digits) = match opts.digits {
+        Digits::Exact => (simplified, None),
+        Digits::Fixed(d) => (
+            simplified
+                .iter()
+                .map(|e| simplify::round_to_digits(e, d))
+                .collect(),
+            Some(d),
+        ),
+        Digits::Auto => auto_digits(&simplified, &all_states, n),
+    };
+
+    // 5. Verify.
+    let box_check = check(model, &input.z, &actions, &box_states)?;
+    let rollout_check = check(model, &input.z, &actions, &rollout_states)?;
+    let context_check = check(model, &input.z, &actions, &context_states)?;
+    for (name, c) in [
+        ("states drawn from the observation box", &box_check),
+        ("rollout states", &rollout_check),
+        ("context states", &context_check),
+    ] {
+        if let Some(w) = &c.worst {
+            if !c.passes(opts.tolerance) {
+                return Err(VerifyError::new(name, w, opts.tolerance).into());
+            }
+        }
+    }
+    let f32_deviation = verify::f32_deviation(&actions, &all_states, n);
+
+    let summaries = pruned
+        .iter()
+        .zip(&actions)
+        .map(|(p, e)| ActionSummary {
+            selected: p.selected_paths.clone(),
+            kept: p.kept.len(),
+            ops: stats::count_ops(e, true),
+            ops_pruned: stats::count_ops(&p.expr, true),
+        })
+        .collect();
+    let task_meta = input
+        .task
+        .as_ref()
+        .map(|t| {
+            t.0.iter()
+                .filter_map(|(k, v)| v.as_f64().map(|x| (k.clone(), x)))
+                .collect()
+        })
+        .unwrap_or_default();
+    let policy = Policy {
+        meta: Metadata {
+            family: Some(family_name.clone()),
+            obs_names: spec.obs_names.clone(),
+            obs_low: spec.obs_low.clone(),
+            obs_high: spec.obs_high.clone(),
+            action_low: spec.action_low.clone(),
+            action_high: spec.action_high.clone(),
+            z: (!input.z.is_empty()).then(|| input.z.iter().map(|&v| f64::from(v)).collect()),
+            task: task_meta,
+        },
+        actions,
+    };
+    runtime_checks(model, &input.z, &policy, &all_states, opts.tolerance)?;
+    let title = match &input.label {
+        Some(l) => format!("{family_name}, {l}"),
+        None => family_name,
+    };
+    Ok(Exported {
+        policy,
+        title,
+        actions: summaries,
+        n_paths: arch.n_weights(),
+        domain,
+        box_check,
+        rollout_check,
+        context_check,
+        f32_deviation,
+        digits,
+        rollout_note,
+        tolerance: opts.tolerance,
+        obs_latex: spec.obs_latex.clone(),
+    })
+}
+
+/// The policy as csp-runtime sees it: valid, the same after a JSON and a text round trip,
+/// and its compiled program's actions within tolerance of the network's actions.
+fn runtime_checks(
+    model: &dyn SymbolicModel,
+    z: &[f32],
+    policy: &Policy,
+    states: &[f64],
+    tolerance: f64,
+) -> Result<(), ExportError> {
+    let fail = |what: &str, e: &dyn std::fmt::Display| ExportError::Runtime(format!("{what}: {e}"));
+    policy
+        .validate()
+        .map_err(|e| fail("the policy is invalid", &e))?;
+    let json = Policy::from_json(&policy.to_json()).map_err(|e| fail("reading its JSON", &e))?;
+    if json != *policy {
+        return Err(ExportError::Runtime(
+            "the JSON round trip changed the policy".into(),
+        ));
+    }
+    let text = Policy::parse(&policy.to_text()).map_err(|e| fail("reading its text", &e))?;
+    if text != policy.canonical() {
+        return Err(ExportError::Runtime(
+            "the text round trip changed the policy".into(),
+        ));
+    }
+    let mut program = policy
+        .compile::<f64>()
+        .map_err(|e| fail("compiling it", &e))?;
+    let (n, a) = (policy.obs_dim(), policy.action_dim());
+    let rows = states.len() / n.max(1);
+    let mut actions = vec![0.0; rows * a];
+    program.act_batch(states, &mut actions);
+    let network = model
+        .deterministic_forward_f64(z, states, rows)
+        .map_err(ExportError::Model)?;
+    let meta = &policy.meta;
+    for (k, (ours, f)) in actions
+        .chunks_exact(a)
+        .zip(network.chunks_exact(a))
+        .enumerate()
+    {
+        for i in 0..a {
+            let theirs = output_transform(f[i], meta.action_low[i], meta.action_high[i]);
+            if verify::error(ours[i], theirs) > tolerance {
+                let w = verify::Worst {
+                    action: i,
+                    state: states[k * n..(k + 1) * n].to_vec(),
+                    exported: ours[i],
+                    network: theirs,
+                    error: verify::error(ours[i], theirs),
+                };
+                let name = "actions of the compiled program";
+                return Err(VerifyError::new(name, &w, tolerance).into());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The fewest digits whose rounded formulas stay within [`AUTO_DIGITS_BUDGET`] of `exact`.
+fn auto_digits(exact: &[Expr], states: &[f64], n: usize) -> (Vec<Expr>, Option<usize>) {
+    let reference: Vec<f64> = states
+        .chunks_exact(n.max(1))
+        .flat_map(|s| exact.iter().map(move |e| e.eval::<f64>(s)))
+        .collect();
+    for d in 3..=17 {
+        let rounded: Vec<Expr> = exact
+            .iter()
+            .map(|e| simplify::round_to_digits(e, d))
+            .collect();
+        if verify::compare(&rounded, states, n, &reference).max_error <= AUTO_DIGITS_BUDGET {
+            return (rounded, Some(d));
+        }
+    }
+    (exact.to_vec(), None)
+}
+
+impl Exported {
+    /// The facts printers show, one line each.
+    pub fn facts(&self) -> Vec<String> {
+        let mut f = Vec::new();
+        let meta = &self.policy.meta;
+        if !meta.task.is_empty() {
+            let t: Vec<String> = meta
+                .task
+                .iter()
+                .map(|(k, v)| format!("{k} = {}", crate::print::shortest(*v)))
+                .collect();
+            f.push(format!("task: {}", t.join(", ")));
+        }
+        if let Some(z) = &meta.z {
+            let z: Vec<String> = z.iter().map(|v| format!("{}", *v as f32)).collect();
+            f.push(format!("z = [{}]", z.join(", ")));
+        }
+        for (i, s) in self.actions.iter().enumerate() {
+            f.push(format!(
+                "action {i}: {} of {} paths selected (p > 0.5), {} kept; {} operations \
+                 ({} before simplification)",
+                s.selected.len(),
+                self.n_paths,
+                s.kept,
+                s.ops.flops(),
+                s.ops_pruned.flops()
+            ));
+        }
+        let c = |c: &Comparison| format!("{} states (max error {:.1e})", c.states, c.max_error);
+        f.push(format!(
+            "verified against the trained network (pre-tanh, tolerance {:e}) on {} from the \
+             observation box, {} from rollouts of {}, {} from the context",
+            self.tolerance,
+            c(&self.box_check),
+            c(&self.rollout_check),
+            self.rollout_note,
+            c(&self.context_check)
+        ));
+        f.push(format!(
+            "f32 evaluation differs from f64 by at most {:.1e}",
+            self.f32_deviation
+        ));
+        if let Some(d) = self.digits {
+            f.push(format!("constants rounded to {d} significant digits"));
+        }
+        f
+    }
+
+    /// The document the printers take.
+    pub fn document(&self) -> Document<'_> {
+        Document {
+            policy: &self.policy,
+            title: self.title.clone(),
+            facts: self.facts(),
+            domain: self.domain.ranges.clone(),
+        }
+    }
+}
