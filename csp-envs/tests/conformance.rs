@@ -31,6 +31,27 @@ fn hover_lander(obs: &[f64], action: &mut [f64]) {
     action[1] = (-angle_todo * 20.0).clamp(-1.0, 1.0);
 }
 
+/// Holds every actuated hinge of a planar walker at angle 0 (stiff legs under the torso) with
+/// a PD rule of gain `p`; `joints` is where the hinge angles start in the observation
+/// (`qpos[1:]`: height, torso angle, hinges), `vels` where their velocities start.
+fn stand(obs: &[f64], action: &mut [f64], p: f64, joints: usize, vels: usize) {
+    for (i, a) in action.iter_mut().enumerate() {
+        *a = (-p * obs[joints + i] - 0.1 * p * obs[vels + i]).clamp(-1.0, 1.0);
+    }
+}
+
+fn stand_hopper(obs: &[f64], action: &mut [f64]) {
+    stand(obs, action, 5.0, 2, 8);
+}
+
+/// The walker also leans its hips against the torso's tilt (gains found by trying a few).
+fn stand_walker(obs: &[f64], action: &mut [f64]) {
+    stand(obs, action, 20.0, 2, 11);
+    for hip in [0, 3] {
+        action[hip] = (action[hip] - 10.0 * obs[1] - obs[10]).clamp(-1.0, 1.0);
+    }
+}
+
 /// Open-loop probe actions (for families without a horizon-keeping policy here).
 fn probe(_obs: &[f64], action: &mut [f64]) {
     for (k, a) in action.iter_mut().enumerate() {
@@ -42,6 +63,8 @@ fn policy(name: &str) -> Policy<'static> {
     match name {
         "cartpole-fl-ood" => &balance_pole,
         "lunarlander-params" => &hover_lander,
+        "hopper-params" => &stand_hopper,
+        "walker2d-params" => &stand_walker,
         _ => &probe,
     }
 }
@@ -63,8 +86,10 @@ fn every_available_family_conforms() {
             Err(e) => panic!("{name}: {e}"),
         };
         let report = conformance(fam.as_ref(), policy(name)).unwrap_or_else(|v| panic!("{v}"));
-        // The cart-pole and the lander have horizon-keeping policies: truncation was seen.
-        if matches!(name, "cartpole-fl-ood" | "lunarlander-params") {
+        println!("{report:?}");
+        // All but the double pendulum have a horizon-keeping policy here (the cheetah never
+        // terminates): truncation was seen.
+        if name != "invdoublependulum-params" {
             assert!(report.reached_horizon, "{report:?}");
         }
         checked.push(name);
