@@ -156,11 +156,14 @@ fn main() -> Result<()> {
     if let Sink::Gif(g) = sink {
         g.finish()?;
     }
+    let mut params = serde_json::Value::Object(task.0.clone()).to_string();
+    if params.len() > 120 {
+        params = format!("{}...", &params[..params.floor_char_boundary(117)]);
+    }
     println!(
-        "{}: task {} ({}), {steps} steps, return {ret:.2}, {end}; {frames} frames of {}x{} -> {}",
+        "{}: task {} ({params}), {steps} steps, return {ret:.2}, {end}; {frames} frames of {}x{} -> {}",
         args.env,
         args.task,
-        serde_json::Value::Object(task.0.clone()),
         first.width,
         first.height,
         args.out.display()
