@@ -29,7 +29,11 @@ use serde::{Deserialize, Serialize};
 pub struct Task(pub serde_json::Map<String, serde_json::Value>);
 
 impl Task {
-    /// The task holding a family's typed parameters (any struct that serialises to an object).
+    /// The task holding a family's typed parameters.
+    ///
+    /// # Panics
+    /// If `params` does not serialise to a JSON object (a family's parameter struct always
+    /// does).
     pub fn from_params<T: Serialize>(params: &T) -> Task {
         match serde_json::to_value(params) {
             Ok(serde_json::Value::Object(m)) => Task(m),

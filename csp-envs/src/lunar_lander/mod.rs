@@ -197,7 +197,8 @@ impl LunarLander {
         self.task
     }
 
-    /// Sets the typed task directly (takes effect at the next reset, when the world is built).
+    /// Sets the typed task directly. The gravity applies from the next step on, and every
+    /// reset builds its world with it.
     pub fn set_params(&mut self, task: LunarLanderTask) -> Result<(), EnvError> {
         if !(task.gravity > -12.0 && task.gravity < 0.0) {
             return Err(EnvError::BadTask {
@@ -209,6 +210,9 @@ impl LunarLander {
             });
         }
         self.task = task;
+        if let Some(p) = &mut self.physics {
+            p.set_gravity(task.gravity);
+        }
         Ok(())
     }
 

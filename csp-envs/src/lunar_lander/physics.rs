@@ -276,6 +276,11 @@ impl Physics {
         );
     }
 
+    /// Changes the world's y gravity (from the next step on).
+    pub fn set_gravity(&mut self, gravity: f64) {
+        self.world.borrow_mut().set_gravity(v(0.0, gravity));
+    }
+
     /// One world step of `1/FPS` s with Gymnasium's iteration counts.
     pub fn step(&mut self) {
         self.world

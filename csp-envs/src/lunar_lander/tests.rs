@@ -197,3 +197,19 @@ fn scene_shows_terrain_lander_and_legs() {
         .count();
     assert_eq!(flames, 2);
 }
+
+/// A new gravity set mid-episode acts from the next step, like a reset's world would.
+#[test]
+fn gravity_set_mid_episode_acts_at_once() {
+    let mut a = env_with(-10.0);
+    let mut b = env_with(-10.0);
+    let (mut oa, mut ob) = ([0.0; 8], [0.0; 8]);
+    a.reset(4, &mut oa);
+    b.reset(4, &mut ob);
+    b.set_params(LunarLanderTask { gravity: -4.0 }).unwrap();
+    for _ in 0..5 {
+        a.step(&[-1.0, 0.0], &mut oa);
+        b.step(&[-1.0, 0.0], &mut ob);
+    }
+    assert!(ob[3] > oa[3] + 0.05, "{ob:?} vs {oa:?}");
+}
