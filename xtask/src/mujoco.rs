@@ -73,7 +73,7 @@ pub fn default_lib_dir(repo_root: &Path) -> PathBuf {
 /// it (the value for `MUJOCO_DYNAMIC_LINK_DIR`). Idempotent; fast when already done.
 pub fn ensure_mujoco(repo_root: &Path) -> Result<PathBuf> {
     let ours = default_lib_dir(repo_root);
-    if let Some(dir) = user_lib_dir(&ours)? {
+    if let Some(dir) = user_lib_dir(std::env::var_os(LINK_DIR_VAR), &ours)? {
         return Ok(dir);
     }
     let wheel = pinned_wheel()?;
@@ -90,9 +90,10 @@ pub fn ensure_mujoco(repo_root: &Path) -> Result<PathBuf> {
     Ok(ours)
 }
 
-/// A `MUJOCO_DYNAMIC_LINK_DIR` that is not this repository's default: the user's own install.
-fn user_lib_dir(ours: &Path) -> Result<Option<PathBuf>> {
-    let Some(value) = std::env::var_os(LINK_DIR_VAR) else {
+/// A `MUJOCO_DYNAMIC_LINK_DIR` (`value`) that is not this repository's default (`ours`): the
+/// user's own install, checked to hold `libmujoco.so`.
+fn user_lib_dir(value: Option<std::ffi::OsString>, ours: &Path) -> Result<Option<PathBuf>> {
+    let Some(value) = value else {
         return Ok(None);
     };
     let dir = PathBuf::from(value);
@@ -121,6 +122,13 @@ fn user_lib_dir(ours: &Path) -> Result<Option<PathBuf>> {
         "using your MuJoCo from {LINK_DIR_VAR}={} (it must be version {MUJOCO_VERSION})",
         dir.display()
     );
+    if !dir.join(format!("libmujoco.so.{MUJOCO_VERSION}")).exists() {
+        eprintln!(
+            "warning: {} has no libmujoco.so.{MUJOCO_VERSION}; mujoco-rs 7.0.0 is built for \
+             MuJoCo {MUJOCO_VERSION} and another version may crash or give other numbers",
+            dir.display()
+        );
+    }
     Ok(Some(dir))
 }
 
@@ -350,6 +358,40 @@ mod tests {
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
         );
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_link_dir_of_the_users_own_is_honoured_and_checked() {
+        let root = std::env::temp_dir().join(format!("xtask-user-{}", std::process::id()));
+        let ours = default_lib_dir(&root);
+        let theirs = root.join("theirs");
+        fs::create_dir_all(&theirs).unwrap();
+        // Unset, empty, or this repository's default: not a user install.
+        assert_eq!(user_lib_dir(None, &ours).unwrap(), None);
+        assert_eq!(user_lib_dir(Some("".into()), &ours).unwrap(), None);
+        assert_eq!(
+            user_lib_dir(Some(ours.clone().into()), &ours).unwrap(),
+            None
+        );
+        // A directory without the library, or a relative path: an error naming the variable.
+        let err = user_lib_dir(Some(theirs.clone().into()), &ours)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(LINK_DIR_VAR) && err.contains("libmujoco.so"),
+            "{err}"
+        );
+        let err = user_lib_dir(Some("rel/lib".into()), &ours)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("relative"), "{err}");
+        // With the library: used as it is.
+        fs::write(theirs.join("libmujoco.so"), b"").unwrap();
+        assert_eq!(
+            user_lib_dir(Some(theirs.clone().into()), &ours).unwrap(),
+            Some(theirs.clone())
+        );
+        fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]
