@@ -121,7 +121,7 @@ pub fn rollout_states(
     let spec: EnvSpec = family.spec();
     let mut env = family.make_env()?;
     env.set_task(task)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed_0f_a11);
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed_f0a1);
     let mut states = Vec::new();
     let mut obs = vec![0.0; spec.obs_dim];
     let mut action = vec![0.0; spec.action_dim];

@@ -199,7 +199,7 @@ pub fn export_task(
             input.z[i]
         )));
     }
-    if input.context_states.len() % n.max(1) != 0 {
+    if !input.context_states.len().is_multiple_of(n.max(1)) {
         return Err(ExportError::Input(format!(
             "context states: {} values is not a whole number of {n}-value observations",
             input.context_states.len()
@@ -291,10 +291,10 @@ pub fn export_task(
         ("rollout states", &rollout_check),
         ("context states", &context_check),
     ] {
-        if let Some(w) = &c.worst {
-            if !c.passes(opts.tolerance) {
-                return Err(VerifyError::new(name, w, opts.tolerance).into());
-            }
+        if let Some(w) = &c.worst
+            && !c.passes(opts.tolerance)
+        {
+            return Err(VerifyError::new(name, w, opts.tolerance).into());
         }
     }
     let f32_deviation = verify::f32_deviation(&actions, &all_states, n);

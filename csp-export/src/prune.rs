@@ -145,10 +145,8 @@ pub fn prune(
             if needed[layout.out_offset + k] {
                 for r in row..row + op.arity() {
                     let base = layout.weight_offset + r * layout.in_width;
-                    for col in 0..layout.in_width {
-                        if active(base + col) {
-                            needed[col] = true;
-                        }
+                    for (col, slot) in needed.iter_mut().enumerate().take(layout.in_width) {
+                        *slot |= active(base + col);
                     }
                 }
             }

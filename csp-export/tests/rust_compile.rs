@@ -8,98 +8,16 @@
 use csp_export::interval::Interval;
 use csp_export::print::Document;
 use csp_export::print::rust::{self, RustOptions};
-use csp_runtime::policy::{Metadata, output_transform};
-use csp_runtime::{Expr, Op, Policy};
+mod common;
+
+use common::fixture_policies as policies;
+use csp_runtime::Policy;
+use csp_runtime::policy::output_transform;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write;
 use std::path::PathBuf;
 use std::process::Command;
-
-fn v(i: usize) -> Expr {
-    Expr::Var(i)
-}
-fn lin(terms: Vec<(f64, Expr)>, bias: f64) -> Expr {
-    Expr::Linear { terms, bias }
-}
-fn call(op: Op, args: Vec<Expr>) -> Expr {
-    Expr::Call(op, args)
-}
-
-/// Policies covering every node kind and operator, with guards that bind on part of the
-/// states below (|x| up to 50).
-fn policies() -> Vec<Policy> {
-    let mut meta = Metadata::unbounded(3, 2);
-    meta.obs_names = vec!["x".into(), "x_dot".into(), "theta".into()];
-    meta.action_low[1] = -2.0;
-    meta.action_high[1] = 0.5;
-    let every_op = Policy {
-        meta: meta.clone(),
-        actions: vec![
-            lin(
-                vec![
-                    (0.83, v(0)),
-                    (-1.2, call(Op::Sin, vec![lin(vec![(0.4, v(2))], -0.1)])),
-                    (1.0, call(Op::Mul, vec![lin(vec![(7.5, v(1))], 3.0), v(0)])),
-                    (
-                        -1.0,
-                        call(Op::Div, vec![v(2), lin(vec![(0.1, v(1))], 0.005)]),
-                    ),
-                    (2.5e-7, call(Op::Exp, vec![lin(vec![(0.3, v(0))], 1.0)])),
-                    (0.125, call(Op::Log, vec![lin(vec![(0.2, v(2))], -0.5)])),
-                    (
-                        3.0,
-                        call(
-                            Op::Cond,
-                            vec![
-                                v(0),
-                                call(Op::Cos, vec![v(1)]),
-                                lin(vec![(-2.0, v(2))], 0.0),
-                            ],
-                        ),
-                    ),
-                    (1.0, call(Op::Id, vec![v(1)])),
-                ],
-                -0.0625,
-            ),
-            lin(
-                vec![
-                    (
-                        1.0,
-                        Expr::Product(Box::new(v(0)), Box::new(call(Op::Sin, vec![v(1)]))),
-                    ),
-                    (
-                        -0.5,
-                        Expr::Quotient(
-                            Box::new(lin(vec![(1.0, v(2))], 1.0)),
-                            Box::new(lin(vec![(1.0, v(0)), (1.0, v(1))], 100.0)),
-                        ),
-                    ),
-                    (
-                        4.0,
-                        lin(
-                            vec![
-                                (2.0, v(1)),
-                                (-1.0, Expr::Product(Box::new(v(1)), Box::new(v(2)))),
-                            ],
-                            0.5,
-                        ),
-                    ),
-                ],
-                1e17,
-            ),
-        ],
-    };
-    let constant = Policy {
-        meta: Metadata::unbounded(2, 1),
-        actions: vec![Expr::Const(-0.75)],
-    };
-    let single = Policy {
-        meta: Metadata::unbounded(1, 1),
-        actions: vec![call(Op::Mul, vec![v(0), v(0)])],
-    };
-    vec![every_op, constant, single]
-}
 
 fn states(n: usize, count: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

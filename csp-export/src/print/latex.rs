@@ -57,8 +57,8 @@ struct Printer<'a> {
 fn number(v: f64) -> String {
     let s = super::shortest(v);
     match s.split_once('e') {
-        Some((m, e)) if m == "1" => format!("10^{{{e}}}"),
-        Some((m, e)) if m == "-1" => format!("-10^{{{e}}}"),
+        Some(("1", e)) => format!("10^{{{e}}}"),
+        Some(("-1", e)) => format!("-10^{{{e}}}"),
         Some((m, e)) => format!(r"{m} \cdot 10^{{{e}}}"),
         None => s,
     }
@@ -247,10 +247,10 @@ fn one_line(s: &str) -> String {
 }
 
 fn collect_guarded(p: &Printer<'_>, e: &Expr, out: &mut Vec<Op>) {
-    if let Expr::Call(op, args) = e {
-        if p.guarded(*op, args) || *op == Op::Cond {
-            out.push(*op);
-        }
+    if let Expr::Call(op, args) = e
+        && (p.guarded(*op, args) || *op == Op::Cond)
+    {
+        out.push(*op);
     }
     for c in e.children() {
         collect_guarded(p, c, out);

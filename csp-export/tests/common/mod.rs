@@ -10,13 +10,14 @@
 #![allow(dead_code)]
 
 use candle_core::Device;
-use csp_runtime::SymbolicArch;
+use csp_runtime::policy::Metadata;
+use csp_runtime::{Expr, Op, Policy, SymbolicArch};
+use csp_train::CspModel;
 use csp_train::agent::PolicyModel;
 use csp_train::checkpoint::model_metadata;
 use csp_train::config::{Setting, family_defaults};
 use csp_train::context::{ContextFile, collect_context};
 use csp_train::params::ParamStore;
-use csp_train::CspModel;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
@@ -77,7 +78,14 @@ pub fn sparse_checkpoint(dir: &Path, family: &str, seed: u64, paths: Option<&[us
             .collect();
         let last = names
             .iter()
-            .filter_map(|s| s.rsplit(".scores.l").next()?.split('.').next()?.parse::<usize>().ok())
+            .filter_map(|s| {
+                s.rsplit(".scores.l")
+                    .next()?
+                    .split('.')
+                    .next()?
+                    .parse::<usize>()
+                    .ok()
+            })
             .max()
             .expect("the selector has layers");
         for name in names {
@@ -120,4 +128,89 @@ pub fn write_context(run: &Path, k: usize, name: &str) -> PathBuf {
 /// Reads a context file back (to derive broken variants from it).
 pub fn read_context(path: &Path) -> ContextFile {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn v(i: usize) -> Expr {
+    Expr::Var(i)
+}
+fn lin(terms: Vec<(f64, Expr)>, bias: f64) -> Expr {
+    Expr::Linear { terms, bias }
+}
+fn call(op: Op, args: Vec<Expr>) -> Expr {
+    Expr::Call(op, args)
+}
+
+/// Policies covering every node kind and operator, with guards that bind on part of the
+/// states below (|x| up to 50).
+pub fn fixture_policies() -> Vec<Policy> {
+    let mut meta = Metadata::unbounded(3, 2);
+    meta.obs_names = vec!["x".into(), "x_dot".into(), "theta".into()];
+    meta.action_low[1] = -2.0;
+    meta.action_high[1] = 0.5;
+    let every_op = Policy {
+        meta: meta.clone(),
+        actions: vec![
+            lin(
+                vec![
+                    (0.83, v(0)),
+                    (-1.2, call(Op::Sin, vec![lin(vec![(0.4, v(2))], -0.1)])),
+                    (1.0, call(Op::Mul, vec![lin(vec![(7.5, v(1))], 3.0), v(0)])),
+                    (
+                        -1.0,
+                        call(Op::Div, vec![v(2), lin(vec![(0.1, v(1))], 0.005)]),
+                    ),
+                    (2.5e-7, call(Op::Exp, vec![lin(vec![(0.3, v(0))], 1.0)])),
+                    (0.125, call(Op::Log, vec![lin(vec![(0.2, v(2))], -0.5)])),
+                    (
+                        3.0,
+                        call(
+                            Op::Cond,
+                            vec![
+                                v(0),
+                                call(Op::Cos, vec![v(1)]),
+                                lin(vec![(-2.0, v(2))], 0.0),
+                            ],
+                        ),
+                    ),
+                    (1.0, call(Op::Id, vec![v(1)])),
+                ],
+                -0.0625,
+            ),
+            lin(
+                vec![
+                    (
+                        1.0,
+                        Expr::Product(Box::new(v(0)), Box::new(call(Op::Sin, vec![v(1)]))),
+                    ),
+                    (
+                        -0.5,
+                        Expr::Quotient(
+                            Box::new(lin(vec![(1.0, v(2))], 1.0)),
+                            Box::new(lin(vec![(1.0, v(0)), (1.0, v(1))], 100.0)),
+                        ),
+                    ),
+                    (
+                        4.0,
+                        lin(
+                            vec![
+                                (2.0, v(1)),
+                                (-1.0, Expr::Product(Box::new(v(1)), Box::new(v(2)))),
+                            ],
+                            0.5,
+                        ),
+                    ),
+                ],
+                1e17,
+            ),
+        ],
+    };
+    let constant = Policy {
+        meta: Metadata::unbounded(2, 1),
+        actions: vec![Expr::Const(-0.75)],
+    };
+    let single = Policy {
+        meta: Metadata::unbounded(1, 1),
+        actions: vec![call(Op::Mul, vec![v(0), v(0)])],
+    };
+    vec![every_op, constant, single]
 }
