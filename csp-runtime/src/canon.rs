@@ -67,30 +67,56 @@ impl Expr {
 
     /// The canonical tree with the same meaning (see the module documentation).
     pub fn canonical(&self) -> Expr {
+        self.canon(&mut true)
+    }
+
+    /// [`Expr::canonical`], or `None` if a constant folded on the way is not finite. The text
+    /// parser folds exactly these constants and rejects a non-finite one (`0*(3/0)`), so this
+    /// is `Some` exactly when the printed tree parses.
+    pub fn canonical_checked(&self) -> Option<Expr> {
+        let mut finite = true;
+        let e = self.canon(&mut finite);
+        finite.then_some(e)
+    }
+
+    /// The canonical form; clears `finite` if any folded constant is not finite.
+    fn canon(&self, finite: &mut bool) -> Expr {
+        fn check(e: Expr, finite: &mut bool) -> Expr {
+            *finite &= folded_constants_finite(&e);
+            e
+        }
         match self {
             Expr::Const(_) | Expr::Var(_) => self.clone(),
-            Expr::Call(op, args) => Expr::Call(*op, args.iter().map(Expr::canonical).collect()),
-            Expr::Product(a, b) => Expr::times(a.canonical(), b.canonical()),
-            Expr::Quotient(a, b) => Expr::over(a.canonical(), b.canonical()),
+            Expr::Call(op, args) => Expr::Call(*op, args.iter().map(|a| a.canon(finite)).collect()),
+            Expr::Product(a, b) => {
+                let (a, b) = (a.canon(finite), b.canon(finite));
+                check(Expr::times(a, b), finite)
+            }
+            Expr::Quotient(a, b) => {
+                let (a, b) = (a.canon(finite), b.canon(finite));
+                check(Expr::over(a, b), finite)
+            }
             Expr::Linear { terms, bias } => {
                 // Mirrors what the parser does with the printer's output: the first term with
                 // its sign, each further term as `+ |w|*e` or `- |w|*e`, the bias last.
                 let Some(((w0, e0), rest)) = terms.split_first() else {
                     return Expr::Const(*bias);
                 };
-                let first = e0.canonical().scaled(*w0);
+                let first = e0.canon(finite);
+                let first = check(first.scaled(*w0), finite);
                 if rest.is_empty() && *bias == 0.0 {
                     return first;
                 }
                 let mut sum = LinearBuilder::new();
                 sum.add(first, false);
                 for (w, e) in rest {
-                    sum.add(e.canonical().scaled(w.abs()), *w < 0.0);
+                    let term = e.canon(finite);
+                    sum.add(check(term.scaled(w.abs()), finite), *w < 0.0);
                 }
                 if *bias != 0.0 {
                     sum.add(Expr::Const(bias.abs()), *bias < 0.0);
                 }
-                sum.finish()
+                check(sum.finish(), finite)
             }
         }
     }
@@ -163,6 +189,17 @@ impl LinearBuilder {
     /// The canonical expression of the sum.
     pub fn finish(self) -> Expr {
         normalize(self.terms, self.bias)
+    }
+}
+
+/// Whether the constants a constructor may have folded into `e`'s top node are finite.
+fn folded_constants_finite(e: &Expr) -> bool {
+    match e {
+        Expr::Const(c) => c.is_finite(),
+        Expr::Linear { terms, bias } => {
+            bias.is_finite() && terms.iter().all(|(w, _)| w.is_finite())
+        }
+        _ => true,
     }
 }
 

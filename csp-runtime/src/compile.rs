@@ -137,19 +137,18 @@ impl<T: Real> Compiler<T> {
             // `0 + 1*e` is `e` (up to the sign of a zero).
             return self.node(e);
         }
-        let start = self.terms.len();
+        // Sub-expressions append their own terms while compiling, so collect ours apart.
+        let mut ours = Vec::with_capacity(rest.len());
         for (w, e) in rest {
             let v = self.node(e);
             let r = self.reg(v);
-            self.terms.push((T::from_f64(*w), r));
+            ours.push((T::from_f64(*w), r));
         }
-        for i in start..self.terms.len() {
-            let r = self.terms[i].1;
+        for &(_, r) in &ours {
             self.release(r);
         }
         let dst = self.temp();
-        if let [(w, src)] = self.terms[start..] {
-            self.terms.truncate(start);
+        if let [(w, src)] = ours[..] {
             self.tape.push(Instr::Affine {
                 dst,
                 src,
@@ -159,10 +158,11 @@ impl<T: Real> Compiler<T> {
         } else {
             self.tape.push(Instr::Lin {
                 dst,
-                start: start as u32,
-                len: rest.len() as u32,
+                start: self.terms.len() as u32,
+                len: ours.len() as u32,
                 bias: acc,
             });
+            self.terms.extend(ours);
         }
         Val::Reg(dst)
     }

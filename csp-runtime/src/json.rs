@@ -38,8 +38,8 @@
 //! fields are errors (a typo must not silently drop data). The semantic checks (variables in
 //! range, finite constants, names, bounds, limits) are [`crate::Policy::validate`]'s, which
 //! reports the same paths. Writing goes through serde's `Serialize`, with `f64`s printed by
-//! serde_json in their shortest round-trip form; the `float_roundtrip` feature makes reading
-//! them back exact.
+//! serde_json in their shortest round-trip form (the `float_roundtrip` feature makes reading
+//! them back exact); each list item and each action's expression is on one compact line.
 
 use crate::error::{Counted, ErrorKind, PolicyError};
 use crate::expr::Expr;
@@ -410,51 +410,60 @@ fn decode_expr(v: &Value, path: &Path<'_>, depth: usize) -> Result<Expr, PolicyE
 // ---------------------------------------------------------------------------------------------
 // Writing
 
-/// Writes the JSON format, pretty-printed.
+/// Writes the JSON format: one line per observation, bound, parameter and action, each
+/// expression compact on its line (pretty-printing nested expressions would make the size grow
+/// with the square of the depth; this way a policy within [`crate::limits::MAX_NODES`] always
+/// fits [`MAX_JSON_LEN`]).
 pub(crate) fn to_json(p: &Policy) -> String {
     let m = &p.meta;
-    let doc = Document {
-        version: FORMAT_VERSION,
-        family: m.family.as_deref(),
-        observations: (0..m.obs_names.len())
-            .map(|i| Observation {
-                name: &m.obs_names[i],
-                low: Bound(m.obs_low.get(i).copied().unwrap_or(f64::NEG_INFINITY)),
-                high: Bound(m.obs_high.get(i).copied().unwrap_or(f64::INFINITY)),
-            })
-            .collect(),
-        action_bounds: (0..p.actions.len())
-            .map(|i| ActionBounds {
-                low: m.action_low.get(i).copied().unwrap_or(-1.0),
-                high: m.action_high.get(i).copied().unwrap_or(1.0),
-            })
-            .collect(),
-        z: m.z.as_deref(),
-        task: m
-            .task
-            .iter()
-            .map(|(name, value)| TaskParam {
-                name,
-                value: *value,
-            })
-            .collect(),
-        actions: p.actions.iter().map(JsonExpr).collect(),
-    };
-    // Serializing plain data into a String cannot fail; fall back to the compact form anyway.
-    serde_json::to_string_pretty(&doc).unwrap_or_default()
+    let mut out = String::from("{\n");
+    let _ = write!(out, "  \"version\": {FORMAT_VERSION}");
+    if let Some(family) = &m.family {
+        out.push_str(",\n  \"family\": ");
+        push_compact(&mut out, &family.as_str());
+    }
+    let observations = (0..m.obs_names.len()).map(|i| Observation {
+        name: &m.obs_names[i],
+        low: Bound(m.obs_low.get(i).copied().unwrap_or(f64::NEG_INFINITY)),
+        high: Bound(m.obs_high.get(i).copied().unwrap_or(f64::INFINITY)),
+    });
+    push_list(&mut out, "observations", observations);
+    let bounds = (0..p.actions.len()).map(|i| ActionBounds {
+        low: m.action_low.get(i).copied().unwrap_or(-1.0),
+        high: m.action_high.get(i).copied().unwrap_or(1.0),
+    });
+    push_list(&mut out, "action_bounds", bounds);
+    if let Some(z) = &m.z {
+        out.push_str(",\n  \"z\": ");
+        push_compact(&mut out, z);
+    }
+    let task = m.task.iter().map(|(name, value)| TaskParam {
+        name,
+        value: *value,
+    });
+    push_list(&mut out, "task", task);
+    push_list(&mut out, "actions", p.actions.iter().map(JsonExpr));
+    out.push_str("\n}\n");
+    out
 }
 
-#[derive(Serialize)]
-struct Document<'a> {
-    version: u32,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    family: Option<&'a str>,
-    observations: Vec<Observation<'a>>,
-    action_bounds: Vec<ActionBounds>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    z: Option<&'a [f64]>,
-    task: Vec<TaskParam<'a>>,
-    actions: Vec<JsonExpr<'a>>,
+/// `,\n  "key": [\n    item,\n    item\n  ]`
+fn push_list<T: Serialize>(out: &mut String, key: &str, items: impl Iterator<Item = T>) {
+    let _ = write!(out, ",\n  \"{key}\": [");
+    let mut any = false;
+    for (k, item) in items.enumerate() {
+        out.push_str(if k == 0 { "\n    " } else { ",\n    " });
+        push_compact(out, &item);
+        any = true;
+    }
+    out.push_str(if any { "\n  ]" } else { "]" });
+}
+
+fn push_compact<T: Serialize + ?Sized>(out: &mut String, value: &T) {
+    // Serializing plain data into a String cannot fail (non-finite floats become `null`).
+    if let Ok(s) = serde_json::to_string(value) {
+        out.push_str(&s);
+    }
 }
 
 #[derive(Serialize)]

@@ -33,8 +33,9 @@ pub const MAX_TASK_PARAMS: usize = 256;
 /// Longest name (family, observation, task parameter), in bytes.
 pub const MAX_NAME_LEN: usize = 64;
 
-/// Longest text policy accepted, in bytes.
-pub const MAX_TEXT_LEN: usize = 1 << 20;
+/// Longest text policy accepted, in bytes: a policy of [`MAX_NODES`] nodes with 17-digit
+/// constants prints in less (about 52 bytes per node at worst).
+pub const MAX_TEXT_LEN: usize = 4 << 20;
 
-/// Longest JSON policy accepted, in bytes.
-pub const MAX_JSON_LEN: usize = 4 << 20;
+/// Longest JSON policy accepted, in bytes (about 90 bytes per node at worst).
+pub const MAX_JSON_LEN: usize = 16 << 20;

@@ -56,7 +56,8 @@ impl Policy {
     /// Checks everything the parsers check, for a policy from any source: sizes consistent and
     /// within [`crate::limits`], names valid and unique, bounds ordered (action bounds finite with
     /// `low < high`), every constant finite, every variable below the observation size, every
-    /// call with its operator's arity, and trees no deeper than [`MAX_DEPTH`].
+    /// call with its operator's arity, trees no deeper than [`MAX_DEPTH`], and finite constants
+    /// in the canonical form too (so the text format can write the policy).
     pub fn validate(&self) -> Result<(), PolicyError> {
         let m = &self.meta;
         let n = m.obs_names.len();
@@ -217,6 +218,16 @@ impl Policy {
             }
             let mut path = format!("actions[{i}]");
             check_expr(e, n, &mut path)?;
+            // The text format folds constants (`1e300*1e300`, `0/0`): the folded values must be
+            // finite too, so that every valid policy can be written as text.
+            if e.canonical_checked().is_none() {
+                return err(
+                    ErrorKind::NotFinite {
+                        what: "a constant folded by the canonical form",
+                    },
+                    path,
+                );
+            }
         }
         Ok(())
     }

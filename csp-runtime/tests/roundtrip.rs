@@ -7,14 +7,16 @@ use csp_runtime::{Expr, Op, Policy};
 use proptest::prelude::*;
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: common::cases(512), ..ProptestConfig::default() })]
 
     /// For any tree, the text parser returns exactly the canonical form of the printed tree;
     /// the canonical form is canonical and a fixed point.
     #[test]
     fn text_parses_back_to_the_canonical_form(p in common::policy()) {
+        // Valid includes: folding the constants for the canonical form stays finite.
+        prop_assume!(p.validate().is_ok());
         let canonical = p.canonical();
-        prop_assume!(canonical.validate().is_ok()); // folding can overflow extreme constants
+        prop_assert!(canonical.validate().is_ok());
         for e in &canonical.actions {
             prop_assert!(e.is_canonical(), "not canonical: {e:?}");
             prop_assert_eq!(&e.canonical(), e);

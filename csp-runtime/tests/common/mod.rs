@@ -114,3 +114,11 @@ pub fn obs_value() -> impl Strategy<Value = f64> {
 pub fn same(a: f64, b: f64) -> bool {
     a == b || (a.is_nan() && b.is_nan())
 }
+
+/// `PROPTEST_CASES` from the environment if set (a longer fuzz campaign), else `default`.
+pub fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}

@@ -1,0 +1,219 @@
+//! The compiled program against the tree evaluator, and the numeric guarantees: finite in,
+//! finite out; NaN and infinite observations detectable.
+
+mod common;
+
+use csp_runtime::ops::{self, Op};
+use csp_runtime::{EvalError, Expr, Metadata, Policy, Program, Real};
+use proptest::prelude::*;
+
+fn run<T: Real>(p: &Policy, prog: &mut Program<T>, obs: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let obs_t: Vec<T> = obs.iter().map(|&v| T::from_f64(v)).collect();
+    let mut tree = vec![T::ZERO; p.action_dim()];
+    p.act_reference(&obs_t, &mut tree);
+    let mut tape = vec![T::ZERO; p.action_dim()];
+    prog.act(&obs_t, &mut tape);
+    (
+        tree.iter().map(|v| v.to_f64()).collect(),
+        tape.iter().map(|v| v.to_f64()).collect(),
+    )
+}
+
+fn policy_and_obs() -> impl Strategy<Value = (Policy, Vec<Vec<f64>>)> {
+    common::policy().prop_flat_map(|p| {
+        let n = p.obs_dim();
+        (
+            Just(p),
+            prop::collection::vec(prop::collection::vec(common::obs_value(), n), 1..5),
+        )
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: common::cases(512), ..ProptestConfig::default() })]
+
+    /// Same operations in the same order: the tape equals the tree bit for bit, in f64 and f32,
+    /// single state and batch.
+    #[test]
+    fn tape_equals_tree_evaluator((p, inputs) in policy_and_obs()) {
+        prop_assume!(p.validate().is_ok());
+        let mut p64 = p.compile::<f64>().unwrap();
+        let mut p32 = p.compile::<f32>().unwrap();
+        for obs in &inputs {
+            let (tree, tape) = run(&p, &mut p64, obs);
+            for (a, b) in tree.iter().zip(&tape) {
+                prop_assert!(common::same(*a, *b), "f64 tree {a} tape {b}\n{}", p.to_text());
+            }
+            let (tree, tape) = run(&p, &mut p32, obs);
+            for (a, b) in tree.iter().zip(&tape) {
+                prop_assert!(common::same(*a, *b), "f32 tree {a} tape {b}\n{}", p.to_text());
+            }
+        }
+        // Batch: the rows one after the other.
+        let flat: Vec<f64> = inputs.concat();
+        let mut batch = vec![0.0; inputs.len() * p.action_dim()];
+        p64.act_batch(&flat, &mut batch);
+        for (r, obs) in inputs.iter().enumerate() {
+            let (_, single) = run(&p, &mut p64, obs);
+            let row = &batch[r * p.action_dim()..(r + 1) * p.action_dim()];
+            for (a, b) in row.iter().zip(&single) {
+                prop_assert!(common::same(*a, *b));
+            }
+        }
+    }
+
+    /// For finite arguments every regularized operator is finite (the clamps' purpose), up to
+    /// the documented edges: `div` by a tiny denominator of a huge numerator, and `cond`'s blend
+    /// of two values near `f64::MAX`.
+    #[test]
+    fn operators_are_finite_on_finite_inputs(
+        a in -1e300f64..1e300, b in -1e300f64..1e300, c in -1e300f64..1e300,
+    ) {
+        for op in Op::ALL {
+            let v = op.apply(&[a, b, c]);
+            prop_assert!(v.is_finite(), "{op}({a}, {b}, {c}) = {v}");
+        }
+        let small = [a * 1e-290, b * 1e-290, c * 1e-290];
+        for op in Op::ALL {
+            let v: f32 = op.apply(&[small[0] as f32, small[1] as f32, small[2] as f32]);
+            prop_assert!(v.is_finite(), "f32 {op}{small:?} = {v}");
+        }
+    }
+
+    /// Policies without exact products or quotients, with constants of at most 1e6 in
+    /// magnitude, give finite actions for finite observations up to 1e6 (linear combinations
+    /// are the only thing that can overflow, and these magnitudes keep them below 1e60).
+    #[test]
+    fn regularized_policies_give_finite_actions((p, inputs) in policy_and_obs()) {
+        fn tame(c: f64) -> f64 {
+            c.clamp(-1e6, 1e6)
+        }
+        /// The same tree with every exact product and quotient replaced by `mul` and `div`.
+        fn regularize(e: &Expr) -> Expr {
+            match e {
+                Expr::Const(c) => Expr::Const(tame(*c)),
+                Expr::Product(a, b) => Expr::Call(Op::Mul, vec![regularize(a), regularize(b)]),
+                Expr::Quotient(a, b) => Expr::Call(Op::Div, vec![regularize(a), regularize(b)]),
+                Expr::Call(op, args) => Expr::Call(*op, args.iter().map(regularize).collect()),
+                Expr::Linear { terms, bias } => Expr::Linear {
+                    terms: terms.iter().map(|(w, t)| (tame(*w), regularize(t))).collect(),
+                    bias: tame(*bias),
+                },
+                leaf => leaf.clone(),
+            }
+        }
+        let p = Policy { actions: p.actions.iter().map(regularize).collect(), ..p };
+        prop_assume!(p.validate().is_ok());
+        let mut prog = p.compile::<f64>().unwrap();
+        let mut out = vec![0.0; p.action_dim()];
+        for obs in &inputs {
+            prop_assert_eq!(prog.act_checked(obs, &mut out), Ok(()));
+        }
+    }
+}
+
+fn cartpole() -> Policy {
+    Policy::parse(
+        "version: 1\nobs x0\nobs x1\naction a0: in [-10, 10]\n\
+         a0 = tanh(0.5*x0 + mul(x1, x0) + log(x1))\n",
+    )
+    .unwrap()
+}
+
+#[test]
+fn nan_and_infinite_observations_are_reported_by_the_checked_act() {
+    let mut prog = cartpole().compile::<f64>().unwrap();
+    let mut out = [0.0];
+    assert_eq!(prog.act_checked(&[0.1, 0.2], &mut out), Ok(()));
+    assert!(out[0].is_finite());
+    assert_eq!(
+        prog.act_checked(&[0.1, f64::NAN], &mut out)
+            .map_err(|e| match e {
+                EvalError::NonFiniteObservation { row, index, .. } => (row, index),
+                other => panic!("{other:?}"),
+            }),
+        Err((0, 1))
+    );
+    // Unchecked, NaN propagates to the action: every operator keeps NaN.
+    prog.act(&[f64::NAN, 0.2], &mut out);
+    assert!(out[0].is_nan());
+    // An infinite observation is NOT visible in the unchecked result when a clamp binds first:
+    // mul clamps inf to 100 and log(inf) is inf, tanh(inf) = 1: a finite action.
+    prog.act(&[0.1, f64::INFINITY], &mut out);
+    assert_eq!(out[0], 10.0);
+    assert!(matches!(
+        prog.act_checked(&[0.1, f64::INFINITY], &mut out),
+        Err(EvalError::NonFiniteObservation { index: 1, .. })
+    ));
+}
+
+#[test]
+fn overflow_from_huge_finite_observations_is_reported_as_a_non_finite_action() {
+    // x0*x0 overflows to inf, and inf - inf is NaN.
+    let p = Policy::parse("version: 1\nobs x0\na0 = tanh(x0*x0 - x0*x0)\n").unwrap();
+    let mut prog = p.compile::<f64>().unwrap();
+    let mut out = [0.0];
+    assert_eq!(
+        prog.act_checked(&[1e200], &mut out),
+        Err(EvalError::NonFiniteAction { row: 0, index: 0 })
+    );
+    assert_eq!(prog.act_checked(&[3.0], &mut out), Ok(()));
+}
+
+#[test]
+fn checked_batch_reports_lengths_and_rows() {
+    let mut prog = cartpole().compile::<f32>().unwrap();
+    let mut out = [0.0f32; 3];
+    assert_eq!(
+        prog.act_batch_checked(&[0.0; 5], &mut out),
+        Err(EvalError::ObsLength {
+            expected: 6,
+            found: 5
+        })
+    );
+    let obs = [0.1, 0.2, 0.3, f32::NEG_INFINITY, 0.5, 0.6];
+    assert!(matches!(
+        prog.act_batch_checked(&obs, &mut out),
+        Err(EvalError::NonFiniteObservation {
+            row: 1,
+            index: 1,
+            ..
+        })
+    ));
+    assert_eq!(
+        prog.act_checked(&[0.0; 3], &mut out[..1]),
+        Err(EvalError::ObsLength {
+            expected: 2,
+            found: 3
+        })
+    );
+}
+
+#[test]
+fn constants_fold_and_leaves_cost_no_instruction() {
+    // sin(1)*2 + x0: the constant folds, the sum is one instruction, plus the output.
+    let p = Policy::parse("version: 1\nobs x0\na0 = tanh(2*sin(1) + x0)\n").unwrap();
+    let prog = p.compile::<f64>().unwrap();
+    assert_eq!(prog.n_instructions(), 2);
+    // A whole constant formula is just the output instruction.
+    let p = Policy::parse("version: 1\nobs x0\na0 = tanh(exp(cos(0.5)))\n").unwrap();
+    assert_eq!(p.compile::<f32>().unwrap().n_instructions(), 1);
+}
+
+#[test]
+fn outputs_map_to_the_action_bounds() {
+    let mut meta = Metadata::unbounded(1, 2);
+    meta.action_low = vec![-1.0, 0.0];
+    meta.action_high = vec![1.0, 4.0];
+    let p = Policy {
+        meta,
+        actions: vec![Expr::Var(0), Expr::Var(0)],
+    };
+    let mut prog = p.compile::<f64>().unwrap();
+    let mut out = [0.0; 2];
+    prog.act(&[0.3], &mut out);
+    let t = libm::tanh(0.3);
+    assert_eq!(out, [t, (t + 1.0) * 0.5 * 4.0]);
+    // The regularized operators are the ones of `ops`.
+    assert_eq!(ops::div(1.0, 0.005), 0.0);
+}
