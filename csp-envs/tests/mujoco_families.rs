@@ -392,3 +392,46 @@ fn nominal_dynamics_are_the_model_files_own() {
     assert_eq!(hopper.sim().dt(), 0.004 * 4.0);
     assert_eq!(hopper.sim().nominal().geom_friction[4][0], 2.0);
 }
+
+/// Every sampled task of the params families simulates a whole episode without a MuJoCo
+/// warning (no instability, no automatic reset by MuJoCo) and with finite observations.
+fn check_sampled_tasks_are_stable<R: Robot>() {
+    let fam = MujocoFamily::<R>::default();
+    let tasks = fam.sample_tasks(0);
+    let mut env = MujocoEnv::<R>::new().unwrap();
+    let spec = env.spec().clone();
+    let mut obs = vec![0.0; spec.obs_dim];
+    let mut act = vec![0.0; spec.action_dim];
+    for (i, t) in tasks.train.iter().chain(&tasks.test).enumerate() {
+        env.set_task(t).unwrap();
+        env.reset(i as u64, &mut obs);
+        for step in 0..spec.horizon {
+            for (k, a) in act.iter_mut().enumerate() {
+                *a = csp_envs::check::probe_action(step + 17 * i, k);
+            }
+            // On through a termination: the physics must stay sound after a fall too.
+            env.step(&act, &mut obs);
+            assert!(obs.iter().all(|x| x.is_finite()), "{} task {i}", R::NAME);
+        }
+        assert_eq!(env.sim().warning_count(), 0, "{} task {i}", R::NAME);
+    }
+}
+
+#[test]
+fn sampled_tasks_simulate_without_mujoco_warnings() {
+    check_sampled_tasks_are_stable::<Hopper>();
+    check_sampled_tasks_are_stable::<Walker2d>();
+    check_sampled_tasks_are_stable::<InvertedDoublePendulum>();
+    // The counter does see an unstable simulation: damping far beyond the sampled range
+    // makes the explicit integrator blow up.
+    let mut env = MujocoEnv::<Hopper>::new().unwrap();
+    let mut t = DynamicsTask::nominal(Hopper::SHAPE);
+    t.dof_damping = vec![1e9; 6];
+    env.set_task(&t.to_task()).unwrap();
+    let mut obs = vec![0.0; 11];
+    env.reset(0, &mut obs);
+    for _ in 0..50 {
+        env.step(&[1.0, -1.0, 1.0], &mut obs);
+    }
+    assert!(env.sim().warning_count() > 0);
+}

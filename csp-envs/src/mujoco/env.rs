@@ -117,8 +117,7 @@ impl<R: Robot> MujocoEnv<R> {
             qvel,
             _robot: PhantomData,
         };
-        let (qpos, qvel) = (env.qpos.clone(), env.qvel.clone());
-        env.sim.reset_to(&qpos, &qvel);
+        env.sim.reset_to(&env.qpos, &env.qvel);
         Ok(env)
     }
 

@@ -47,6 +47,23 @@ pub fn pow2(x: f64) -> f64 {
     x.powf(std::hint::black_box(2.0))
 }
 
+/// Stops MuJoCo's default log handler from appending to `MUJOCO_LOG.TXT` in the working
+/// directory (it would litter every directory a test or a training run starts in); its
+/// warnings, such as an unstable simulation, still go to the console. Runs once, before the
+/// first model is compiled.
+fn no_mujoco_log_file() {
+    use mujoco_rs::prelude::{log_config, set_log_config};
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let config = log_config().with_logto_file(false);
+        // SAFETY: every use of MuJoCo in this crate starts with `Sim::from_xml`, which calls
+        // this first; `Once` makes concurrent callers wait until the configuration is set, so
+        // no MuJoCo call of ours runs meanwhile. (A program that drives MuJoCo on other
+        // threads by itself before building a csp-envs environment is outside this promise.)
+        unsafe { set_log_config(config) };
+    });
+}
+
 /// Builds one observation/LaTeX name list from `(name, latex)` pairs.
 fn names(pairs: &[(&str, &str)]) -> (Vec<String>, Vec<String>) {
     pairs

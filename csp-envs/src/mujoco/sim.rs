@@ -35,6 +35,7 @@ pub struct Sim {
 impl Sim {
     /// Compiles `xml` (an MJCF document) for family `family`.
     pub fn from_xml(family: &'static str, xml: &str, frame_skip: usize) -> Result<Self, EnvError> {
+        super::no_mujoco_log_file();
         let model = MjModel::from_xml_string(xml).map_err(|e| {
             EnvError::Unavailable(format!("{family}: MuJoCo rejected the model file: {e}"))
         })?;
@@ -102,6 +103,16 @@ impl Sim {
 
     pub fn qvel(&self) -> &[f64] {
         self.data.qvel()
+    }
+
+    /// MuJoCo warnings raised since the last reset (e.g. an unstable simulation that MuJoCo
+    /// itself reset). Zero in a healthy run.
+    pub fn warning_count(&self) -> u64 {
+        self.data
+            .warning()
+            .iter()
+            .map(|w| w.number.max(0) as u64)
+            .sum()
     }
 
     /// Sets the model's dynamics to `nominal[i] * multiplier[i]` element by element, then
