@@ -439,7 +439,7 @@ impl Exported {
             let t: Vec<String> = meta
                 .task
                 .iter()
-                .map(|(k, v)| format!("{k} = {}", crate::print::shortest(*v)))
+                .map(|(k, v)| format!("{k} = {}", short(*v, 6)))
                 .collect();
             f.push(format!("task: {}", t.join(", ")));
         }
@@ -458,6 +458,19 @@ impl Exported {
                 s.ops_pruned.flops()
             ));
         }
+        let ranges: Vec<String> = meta
+            .obs_names
+            .iter()
+            .zip(self.domain.ranges.iter().zip(&self.domain.sources))
+            .map(|(name, (r, src))| {
+                let from = match src {
+                    domain::BoundSource::Family => "",
+                    domain::BoundSource::Observed => " (rollouts)",
+                };
+                format!("{name} in [{}, {}]{from}", short(r.lo, 4), short(r.hi, 4))
+            })
+            .collect();
+        f.push(format!("simplified exactly on: {}", ranges.join(", ")));
         let c = |c: &Comparison| format!("{} states (max error {:.1e})", c.states, c.max_error);
         f.push(format!(
             "verified against the trained network (pre-tanh, tolerance {:e}) on {} from the \
@@ -486,5 +499,193 @@ impl Exported {
             facts: self.facts(),
             domain: self.domain.ranges.clone(),
         }
+    }
+}
+
+/// `v` with `digits` significant digits, for reading.
+fn short(v: f64, digits: usize) -> String {
+    crate::print::shortest(simplify::round_value(v, digits))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{ActionParams, FixedNetwork};
+    use csp_runtime::SymbolicArch;
+
+    /// A cart-pole network selecting a few paths: the output reads theta, theta_dot and
+    /// layer 1's mul0 and mul1, which compute the same x * x_dot (identical sub-trees).
+    fn cartpole_network() -> FixedNetwork {
+        let arch = SymbolicArch::architecture_a(4);
+        let (nw, nb) = (arch.n_weights(), arch.n_biases());
+        let mut w = vec![0.3f32; nw];
+        let mut p = vec![0.1f32; nw];
+        let b = vec![0.05f32; nb];
+        let l0 = arch.layer_layouts()[0];
+        let out = arch.output_weight_offset();
+        let mut select = |k: usize, v: f32| {
+            w[k] = v;
+            p[k] = 0.9;
+        };
+        select(out + 2, 1.5);
+        select(out + 3, -0.25);
+        // mul0 (slots 0, 1) and mul1 (slots 2, 3): slot 2r reads x, slot 2r+1 reads x_dot.
+        for r in 0..2 {
+            select(l0.weight_offset + (2 * r) * l0.in_width, 0.5);
+            select(l0.weight_offset + (2 * r + 1) * l0.in_width + 1, 2.0);
+        }
+        select(out + l0.out_offset, 0.75);
+        select(out + l0.out_offset + 1, 0.25);
+        FixedNetwork {
+            family: "cartpole-fl-ood".into(),
+            arch,
+            action_dim: 1,
+            latent_dim: 5,
+            params: vec![ActionParams {
+                weights: w,
+                biases: b,
+                probs: p,
+            }],
+        }
+    }
+
+    fn input() -> TaskInput {
+        let fam = csp_envs::family("cartpole-fl-ood").unwrap();
+        TaskInput {
+            z: vec![0.1, 0.2, 0.3, 0.4, 0.5],
+            task: Some(fam.sample_tasks(0).test[0].clone()),
+            fallback_tasks: Vec::new(),
+            label: Some("test task 0".into()),
+            context_states: vec![0.01, -0.02, 0.03, 0.04],
+        }
+    }
+
+    /// The same network, with its forward pass off by `offset`.
+    struct Shifted(FixedNetwork, f64);
+    impl SymbolicModel for Shifted {
+        fn family(&self) -> &str {
+            self.0.family()
+        }
+        fn arch(&self) -> &SymbolicArch {
+            self.0.arch()
+        }
+        fn obs_dim(&self) -> usize {
+            self.0.obs_dim()
+        }
+        fn action_dim(&self) -> usize {
+            self.0.action_dim()
+        }
+        fn latent_dim(&self) -> usize {
+            self.0.latent_dim()
+        }
+        fn symbolic_params(&self, z: &[f32]) -> anyhow::Result<Vec<ActionParams>> {
+            self.0.symbolic_params(z)
+        }
+        fn deterministic_forward_f64(
+            &self,
+            z: &[f32],
+            obs: &[f64],
+            n: usize,
+        ) -> anyhow::Result<Vec<f64>> {
+            let f = self.0.deterministic_forward_f64(z, obs, n)?;
+            Ok(f.into_iter().map(|v| v + self.1).collect())
+        }
+    }
+
+    #[test]
+    fn identical_subtrees_merge_and_mul_becomes_an_exact_product() {
+        let e = export_task(&cartpole_network(), &input(), &ExportOptions::default()).unwrap();
+        let f = &e.policy.actions[0];
+        // 1.5 theta - 0.25 theta_dot + (0.75 + 0.25) * ((0.5 x + 0.05) * (2 x_dot + 0.05)) + bias
+        let Expr::Linear { terms, .. } = f else {
+            panic!("{f:?}")
+        };
+        assert_eq!(terms.len(), 3, "{f:?}");
+        assert_eq!(terms[0], (1.5, Expr::Var(2)));
+        assert_eq!(terms[1], (-0.25, Expr::Var(3)));
+        assert_eq!(terms[2].0, 1.0);
+        assert!(matches!(terms[2].1, Expr::Product(..)), "{f:?}");
+        assert_eq!(e.actions[0].selected.len(), 8);
+        assert_eq!(e.actions[0].kept, 8);
+        assert!(e.box_check.max_error < 1e-12 && e.box_check.states == 4096);
+        assert!(e.rollout_check.states > 8);
+        let facts = e.facts().join("\n");
+        assert!(
+            facts.contains("action 0: 8 of 535 paths selected (p > 0.5), 8 kept"),
+            "{facts}"
+        );
+        assert!(facts.contains("x in [-4.8, 4.8], x_dot in ["), "{facts}");
+        assert!(facts.contains("(rollouts)"), "{facts}");
+    }
+
+    #[test]
+    fn a_formula_that_differs_from_the_network_is_refused_with_the_worst_state() {
+        let model = Shifted(cartpole_network(), 2e-5);
+        let err = export_task(&model, &input(), &ExportOptions::default()).unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, ExportError::Verify(_)), "{msg}");
+        assert!(
+            msg.starts_with(
+                "verification failed on states drawn from the observation box: action 0 at state ["
+            ),
+            "{msg}"
+        );
+        // Within tolerance it passes.
+        let close = Shifted(cartpole_network(), 5e-6);
+        export_task(&close, &input(), &ExportOptions::default()).unwrap();
+    }
+
+    #[test]
+    fn auto_digits_round_within_budget_and_too_few_digits_are_refused() {
+        let mut opts = ExportOptions {
+            digits: Digits::Auto,
+            ..ExportOptions::default()
+        };
+        let e = export_task(&cartpole_network(), &input(), &opts).unwrap();
+        let d = e.digits.expect("auto picks a digit count");
+        assert!((3..=17).contains(&d));
+        assert!(e.box_check.max_error <= AUTO_DIGITS_BUDGET + 1e-12);
+        // The weights here are short decimals: few digits suffice.
+        assert!(d <= 8, "{d}");
+        opts.digits = Digits::Fixed(1);
+        let err = export_task(&cartpole_network(), &input(), &opts).unwrap_err();
+        assert!(matches!(err, ExportError::Verify(_)), "{err}");
+    }
+
+    #[test]
+    fn bad_z_and_mismatched_models_are_input_errors() {
+        let net = cartpole_network();
+        let mut bad = input();
+        bad.z.pop();
+        let err = export_task(&net, &bad, &ExportOptions::default()).unwrap_err();
+        assert_eq!(err.to_string(), "z: expected 5 values, got 4");
+        let mut nan = input();
+        nan.z[2] = f32::NAN;
+        let err = export_task(&net, &nan, &ExportOptions::default()).unwrap_err();
+        assert_eq!(err.to_string(), "z[2] is NaN, expected a finite number");
+        let mut other = cartpole_network();
+        other.family = "lunarlander-params".into();
+        let err = export_task(&other, &input(), &ExportOptions::default()).unwrap_err();
+        assert!(matches!(err, ExportError::Input(_)), "{err}");
+        assert!(
+            err.to_string()
+                .contains("family lunarlander-params has 8 and 2"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn without_task_parameters_the_run_test_tasks_are_rolled_out() {
+        let fam = csp_envs::family("cartpole-fl-ood").unwrap();
+        let mut i = input();
+        i.task = None;
+        i.fallback_tasks = fam.sample_tasks(1).test[..2].to_vec();
+        let e = export_task(&cartpole_network(), &i, &ExportOptions::default()).unwrap();
+        assert!(
+            e.rollout_note.starts_with("2 test tasks of the run"),
+            "{}",
+            e.rollout_note
+        );
+        assert!(e.policy.meta.task.is_empty());
     }
 }

@@ -185,9 +185,20 @@ fn the_format_follows_the_output_extension() {
     assert_fails(&out, 2, "cannot tell the format from the extension");
     assert!(!bad.exists());
     let out = run_in(f.dir.path(), &["--task", "ctx.json", "--format", "yaml"]);
-    assert_eq!(out.code, 2);
-    assert!(out.stdout.is_empty());
-    assert!(out.stderr.contains("yaml"), "{}", out.stderr);
+    assert_fails(&out, 2, "invalid value 'yaml' for '--format <FORMAT>'");
+    assert!(
+        out.stderr.contains("json, rust, latex, text"),
+        "{}",
+        out.stderr
+    );
+    let out = run_in(f.dir.path(), &["--task", "ctx.json", "--digits", "many"]);
+    assert_fails(
+        &out,
+        2,
+        "expected a number from 1 to 17, `auto` or `exact`, got `many`",
+    );
+    let out = run_in(f.dir.path(), &[]);
+    assert_fails(&out, 2, "--task");
 }
 
 #[test]
@@ -382,7 +393,7 @@ fn all_test_tasks_statistics_and_files() {
     let out = run_in(f.dir.path(), &["--model", s(&f.run), "--all-test-tasks"]);
     assert_fails(&out, 2, "nothing to write");
     let out = run_in(f.dir.path(), &["--all-test-tasks", "--stats"]);
-    assert_eq!(out.code, 2, "{}", out.stderr);
+    assert_fails(&out, 2, "--model");
 }
 
 #[test]

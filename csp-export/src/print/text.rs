@@ -66,21 +66,12 @@ pub fn formula_lines(doc: &Document<'_>) -> Vec<String> {
     lines
 }
 
-/// The text output: the facts, the observation domain and the formulas with the family's
+/// The text output: the facts and the formulas with the family's
 /// names as `#` comment lines, then the policy in csp-runtime's text format, so the whole
 /// output is both a report and a file `csp_runtime::Policy::parse` reads.
 pub fn print(doc: &Document<'_>) -> String {
     let mut lines = vec![format!("CSP policy: {}", doc.title)];
     lines.extend(doc.facts.iter().cloned());
-    let names = names(doc);
-    if doc.domain.len() == names.len() && !names.is_empty() {
-        let ranges: Vec<String> = names
-            .iter()
-            .zip(&doc.domain)
-            .map(|(n, d)| format!("{n} in [{}, {}]", short(d.lo), short(d.hi)))
-            .collect();
-        lines.push(format!("simplified exactly on: {}", ranges.join(", ")));
-    }
     lines.push(String::new());
     lines.extend(formula_lines(doc));
     let guarded: Vec<&str> = Op::ALL
@@ -113,10 +104,44 @@ pub fn uses(e: &csp_runtime::Expr, op: Op) -> bool {
     matches!(e, csp_runtime::Expr::Call(o, _) if *o == op) || e.children().any(|c| uses(c, op))
 }
 
-/// A bound, with four significant digits (bounds are for reading).
-fn short(v: f64) -> String {
-    if v.is_infinite() {
-        return if v > 0.0 { "inf".into() } else { "-inf".into() };
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use csp_runtime::policy::Metadata;
+    use csp_runtime::{Expr, Policy};
+
+    #[test]
+    fn text_is_comments_then_the_runtime_format() {
+        let mut meta = Metadata::unbounded(2, 1);
+        meta.obs_names = vec!["theta".into(), "theta_dot".into()];
+        let policy = Policy {
+            meta,
+            actions: vec![Expr::Linear {
+                terms: vec![
+                    (2.5, Expr::Var(0)),
+                    (0.4, Expr::Call(Op::Sin, vec![Expr::Var(1)])),
+                    (-1.0, Expr::Call(Op::Log, vec![Expr::Var(1)])),
+                ],
+                bias: 0.0,
+            }],
+        };
+        let doc = Document {
+            policy: &policy,
+            title: "fixture".into(),
+            facts: vec!["action 0: 3 of 9 paths selected".into()],
+            domain: vec![],
+        };
+        let expect = "\
+# CSP policy: fixture
+# action 0: 3 of 9 paths selected
+#
+# a0 = tanh(f0)
+# f0 = 2.5 * theta + 0.4 * sin(theta_dot) - log(theta_dot)
+# log: regularized operators (clamped factors, guarded denominators; see csp_runtime::ops)
+";
+        let text = print(&doc);
+        assert!(text.starts_with(expect), "{text}");
+        assert_eq!(&text[expect.len()..], policy.to_text());
+        assert_eq!(Policy::parse(&text).unwrap(), policy);
     }
-    super::shortest(crate::simplify::round_value(v, 4))
 }
