@@ -2,11 +2,12 @@
 //!
 //! With the `mujoco` feature, `mujoco-rs` links `libmujoco.so` from `MUJOCO_DYNAMIC_LINK_DIR`
 //! (`.cargo/config.toml` points it at `target/mujoco/lib`, filled by `cargo xtask mujoco`).
-//! `cargo test`/`cargo run` put that directory on the loader path themselves only when it is
-//! inside the target directory; an rpath makes a binary started by hand (or from a user's own
-//! MuJoCo install) work too. `cargo::rustc-link-arg` reaches only this package's targets: a
-//! binary crate of the workspace that links MuJoCo needs the same three lines in its own build
-//! script.
+//! Cargo does not put that directory on the loader path of the binaries it runs (without this
+//! script `cargo test` stops with "libmujoco.so.3.17.0: cannot open shared object file"), so
+//! this records it as the binaries' rpath: `cargo test`, `cargo run` and a binary started by
+//! hand all find the library, the user's own install included. `cargo::rustc-link-arg` reaches
+//! only this package's targets: every other crate whose tests, examples or binaries link
+//! MuJoCo needs the same lines in its own build script.
 
 fn main() {
     println!("cargo::rerun-if-changed=build.rs");

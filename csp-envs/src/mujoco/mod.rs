@@ -6,7 +6,7 @@
 //! - [`sim`]: the safe layer over `mujoco-rs` (load, set dynamics, reset to a state, step), each
 //!   operation in the order Gymnasium's `MujocoEnv` performs it.
 //! - [`randomize`]: the per-element dynamics multipliers of the "params" families.
-//! - [`env`]: one generic environment [`MujocoEnv`] and family [`MujocoFamily`] over a
+//! - [`env`](mod@env): one generic environment [`MujocoEnv`] and family [`MujocoFamily`] over a
 //!   [`Robot`], the per-robot facts (model file, frame skip, observation, reward, termination,
 //!   reset noise, task kind).
 //! - [`hopper`], [`walker2d`], [`inverted_double_pendulum`], [`half_cheetah`]: the robots.
@@ -41,8 +41,9 @@ pub fn sum_of_squares(a: &[f64]) -> f64 {
 
 /// `x ** 2` as numpy computes it for a float64 scalar (Gymnasium's InvertedDoublePendulum
 /// reward): the C library's `pow(x, 2.0)`, which glibc does not always round like `x * x`
-/// (about 1 in 1000 arguments differ in the last bit). The exponent goes through
-/// `black_box` so the compiler cannot turn the call into a multiplication.
+/// (for some arguments the two differ in the last bit; a unit test below pins one). The
+/// exponent goes through `black_box` so the compiler cannot turn the call into a
+/// multiplication.
 pub fn pow2(x: f64) -> f64 {
     x.powf(std::hint::black_box(2.0))
 }
