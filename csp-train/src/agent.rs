@@ -124,6 +124,8 @@ pub struct Agent {
     pub opt_encoder: Option<Adam>,
     pub opt_actor: Adam,
     pub reg: RegWeights,
+    /// Per-phase timing of the gradient steps, when set (the speed benchmark).
+    pub timer: Option<crate::sac::PhaseTimes>,
 }
 
 impl Agent {
@@ -161,6 +163,7 @@ impl Agent {
             opt_encoder,
             opt_actor,
             reg,
+            timer: None,
         })
     }
 

@@ -107,7 +107,10 @@ impl QNet {
             let x = &tape.inputs[i];
             if params {
                 let dw = x.t()?.matmul(&g)?;
-                let db = g.sum(0)?;
+                // Column sums as a [1, N] x [N, out] product: far faster than a strided
+                // reduction over dim 0.
+                let ones = Tensor::ones((1, g.dim(0)?), g.dtype(), g.device())?;
+                let db = ones.matmul(&g)?.squeeze(0)?;
                 grads.push((dw, db));
             }
             if i > 0 {

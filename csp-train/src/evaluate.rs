@@ -16,7 +16,7 @@ use crate::context::Transition;
 use crate::host::ActMode;
 use anyhow::{Result, bail};
 use csp_envs::{Task, TaskFamily};
-use rand::{RngCore, SeedableRng};
+use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
 
 /// The outcome of the protocol on one task.
@@ -119,24 +119,23 @@ pub fn evaluate_task(
     })
 }
 
-/// The protocol on every task of `tasks`, `runs` times each, from RNG seed `seed`.
+/// The protocol on every task of `tasks`, `runs` times each.
 pub fn evaluate_tasks(
     model: &PolicyModel,
     family: &dyn TaskFamily,
     tasks: &[Task],
     runs: usize,
     n_prior: usize,
-    seed: u64,
+    rng: &mut ChaCha8Rng,
 ) -> Result<EvalSummary> {
     let mut env = family.make_env()?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut per_task = Vec::with_capacity(tasks.len());
     let mut kept = 0.0;
     for task in tasks {
         env.set_task(task)?;
         let mut sum = 0.0;
         for _ in 0..runs {
-            let e = evaluate_task(model, env.as_mut(), n_prior, &mut rng)?;
+            let e = evaluate_task(model, env.as_mut(), n_prior, rng)?;
             sum += e.final_return;
             kept += e.kept_paths as f64;
         }

@@ -28,15 +28,18 @@ pub mod encoder;
 pub mod evaluate;
 pub mod fsutil;
 pub mod host;
+pub mod metrics;
 pub mod model;
 pub mod nn;
 pub mod noise;
 pub mod optim;
 pub mod params;
+pub mod plots;
 pub mod replay;
 pub mod sac;
 pub mod schedule;
 pub mod symbolic;
+pub mod trainer;
 
 pub use context::{ContextFile, Transition, collect_context};
 pub use model::{ActionParams, CspModel};

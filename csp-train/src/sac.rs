@@ -18,6 +18,37 @@ use crate::optim::clip_grad_norm;
 use crate::schedule::Schedule;
 use anyhow::{Result, bail};
 use candle_core::{DType, Tensor};
+use std::time::Instant;
+
+/// Wall-clock seconds per phase of the step, accumulated over steps (the bench's profile).
+#[derive(Clone, Debug, Default)]
+pub struct PhaseTimes {
+    pub phases: Vec<(&'static str, f64)>,
+    last: Option<Instant>,
+}
+
+impl PhaseTimes {
+    fn start(&mut self) {
+        self.last = Some(Instant::now());
+    }
+
+    fn lap(&mut self, name: &'static str) {
+        let now = Instant::now();
+        let dt = self.last.map_or(0.0, |t| (now - t).as_secs_f64());
+        self.last = Some(now);
+        match self.phases.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, s)) => *s += dt,
+            None => self.phases.push((name, dt)),
+        }
+    }
+}
+
+/// Records a phase when a timer is present.
+fn lap(t: &mut Option<PhaseTimes>, name: &'static str) {
+    if let Some(t) = t {
+        t.lap(name);
+    }
+}
 
 /// A meta-batch on the device.
 #[derive(Debug)]
@@ -36,6 +67,50 @@ pub struct StepBatch {
     pub context: Option<Tensor>,
 }
 
+impl StepBatch {
+    /// Samples a meta-batch from `buffers` with `rng`: `meta_batch` task indices (uniform,
+    /// with replacement, as PEARL), `batch_size` transitions of each task's RL buffer and, when
+    /// the model has an encoder (`layout`), `context_size` transitions of its encoder buffer.
+    pub fn sample(
+        buffers: &crate::collect::TaskBuffers,
+        meta_batch: usize,
+        batch_size: usize,
+        context_size: usize,
+        layout: Option<crate::encoder::ContextLayout>,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        device: &candle_core::Device,
+    ) -> Result<StepBatch> {
+        use rand::Rng;
+        let n_tasks = buffers.rl.len();
+        let (t, b) = (meta_batch, batch_size);
+        let mut batch = crate::replay::Batch::default();
+        let mut ctx = Vec::new();
+        for _ in 0..t {
+            let i = rng.random_range(0..n_tasks);
+            buffers.rl[i].sample_into(b, rng, &mut batch)?;
+            if let Some(layout) = layout {
+                let mut cb = crate::replay::Batch::default();
+                buffers.enc[i].sample_into(context_size, rng, &mut cb)?;
+                ctx.extend(crate::collect::context_rows(&cb, layout));
+            }
+        }
+        let n = batch.obs.len() / (t * b);
+        let a = batch.actions.len() / (t * b);
+        let context = match layout {
+            Some(l) => Some(Tensor::from_vec(ctx, (t, context_size, l.width()), device)?),
+            None => None,
+        };
+        Ok(StepBatch {
+            obs: Tensor::from_vec(batch.obs, (t, b, n), device)?,
+            actions: Tensor::from_vec(batch.actions, (t, b, a), device)?,
+            rewards: Tensor::from_vec(batch.rewards, (t * b, 1), device)?,
+            next_obs: Tensor::from_vec(batch.next_obs, (t, b, n), device)?,
+            terminated: Tensor::from_vec(batch.terminated, (t * b, 1), device)?,
+            context,
+        })
+    }
+}
+
 /// Hyperparameters of the step that are not network shapes.
 #[derive(Clone, Copy, Debug)]
 pub struct StepParams {
@@ -46,6 +121,20 @@ pub struct StepParams {
     pub kl_weight: f64,
     pub mask_samples: usize,
     pub grad_clip: f64,
+}
+
+impl StepParams {
+    pub fn from_config(c: &crate::config::TrainConfig) -> Self {
+        Self {
+            discount: c.discount,
+            reward_scale: c.reward_scale,
+            alpha: c.sac_alpha,
+            target_tau: c.target_tau,
+            kl_weight: c.kl_weight,
+            mask_samples: c.mask_samples,
+            grad_clip: c.actor_grad_clip,
+        }
+    }
 }
 
 /// Scalar results of one step, for the metrics.
@@ -132,6 +221,23 @@ impl Agent {
         sched: Schedule,
         noise: &mut Noise,
     ) -> Result<StepStats> {
+        let mut timer = self.timer.take();
+        if let Some(t) = &mut timer {
+            t.start();
+        }
+        let out = self.train_step_timed(batch, p, sched, noise, &mut timer);
+        self.timer = timer;
+        out
+    }
+
+    fn train_step_timed(
+        &mut self,
+        batch: &StepBatch,
+        p: &StepParams,
+        sched: Schedule,
+        noise: &mut Noise,
+        timer: &mut Option<PhaseTimes>,
+    ) -> Result<StepStats> {
         let (t, b, n) = batch.obs.dims3()?;
         let a = self.model.action_dim;
         let rows = t * b;
@@ -154,6 +260,7 @@ impl Agent {
             ),
         };
         let z_d = z.as_ref().map(Tensor::detach);
+        lap(timer, "encoder forward");
 
         // Bellman target, no gradients anywhere.
         let next = self.model.actor.sample(
@@ -170,6 +277,7 @@ impl Agent {
             (self.critic.target_min(&x_next)? - (next.log_pi.unsqueeze(1)? * p.alpha)?)?;
         let not_done = batch.terminated.affine(-1.0, 1.0)?;
         let y = ((&batch.rewards * p.reward_scale)? + ((not_done * soft_next)? * p.discount)?)?;
+        lap(timer, "target");
 
         // Critic loss: mean (Q1 - y)^2 + mean (Q2 - y)^2.
         let x = critic_input(&obs, &actions, z_d.as_ref(), 1, b)?;
@@ -189,6 +297,7 @@ impl Agent {
             .q2
             .backward(&tape2, &(e2 * scale)?, true, want_dz)?;
         drop((tape1, tape2));
+        lap(timer, "critic forward+backward");
 
         // Encoder: critic loss through z, plus beta * KL.
         if let (Some(z), Some(kl), Some(opt)) = (&z, &kl, &mut self.opt_encoder) {
@@ -198,14 +307,27 @@ impl Agent {
             let surrogate = ((z * dz)?.sum_all()? + (kl * p.kl_weight)?)?;
             opt.step_store(&surrogate.backward()?)?;
         }
-        let critic_grads: Vec<Option<Tensor>> = g1
-            .expect("asked for")
-            .into_iter()
-            .chain(g2.expect("asked for"))
-            .flat_map(|(w, b)| [Some(w), Some(b)])
+        lap(timer, "encoder backward+adam");
+        // Pair each gradient with its parameter by identity, not by position.
+        let mut by_id: std::collections::HashMap<_, Tensor> = std::collections::HashMap::new();
+        for (net, grads) in [(&self.critic.q1, g1), (&self.critic.q2, g2)] {
+            let flat = grads.expect("asked for").into_iter().flat_map(|(w, b)| [w, b]);
+            for (var, g) in net.vars().iter().zip(flat) {
+                by_id.insert(var.as_tensor().id(), g);
+            }
+        }
+        let critic_grads: Vec<Option<Tensor>> = self
+            .opt_critic
+            .params()
+            .iter()
+            .map(|(_, v)| by_id.remove(&v.as_tensor().id()))
             .collect();
+        if !by_id.is_empty() {
+            bail!("train step: {} critic gradients have no optimizer parameter", by_id.len());
+        }
         self.opt_critic.step(&critic_grads)?;
         self.critic.soft_update(p.target_tau)?;
+        lap(timer, "critic adam+target update");
 
         // Actor loss through the updated critics, z detached.
         let mode = match self.model.actor {
@@ -224,6 +346,7 @@ impl Agent {
             &self.reg,
             sched.l0_target,
         )?;
+        lap(timer, "actor forward");
         let s = out.samples;
         let m = s * rows;
         let obs_rep = obs
@@ -241,12 +364,14 @@ impl Agent {
         let (_, da2) = self.critic.q2.backward(&ta2, &(pick2 * k)?, false, true)?;
         drop((ta1, ta2));
         let d_actions = (da1.expect("asked for") + da2.expect("asked for"))?.narrow(1, n, a)?;
+        lap(timer, "actor: Q and dQ/da");
         let log_pi_mean = out.log_pi.mean_all()?;
         let sac_loss = ((&log_pi_mean * p.alpha)? - min_q.mean_all()?)?;
         let reg = out.reg.expect("tracked forward");
         let surrogate =
             (((&log_pi_mean * p.alpha)? + (&out.actions * d_actions)?.sum_all()?)? + &reg.total)?;
         let grads = surrogate.backward()?;
+        lap(timer, "actor backward");
         let mut actor_grads: Vec<Option<Tensor>> = self
             .opt_actor
             .params()
@@ -258,6 +383,7 @@ impl Agent {
         if let crate::actor::Actor::Symbolic(sym) = &self.model.actor {
             sym.params.project()?;
         }
+        lap(timer, "actor adam");
 
         let zero = || Tensor::zeros((), DType::F32, batch.obs.device());
         let kl_v = match &kl {
@@ -279,6 +405,7 @@ impl Agent {
         )?
         .to_dtype(DType::F64)?
         .to_vec1::<f64>()?;
+        lap(timer, "statistics");
         Ok(StepStats {
             q_loss: scalars[0],
             actor_loss: scalars[1],

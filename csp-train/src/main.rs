@@ -1,0 +1,268 @@
+//! `csp-train`: train, resume and evaluate contextual symbolic policies; collect context files.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use csp_train::config::{ConfigOverrides, resolve};
+use csp_train::context::{ContextFile, collect_context};
+use csp_train::evaluate::evaluate_tasks;
+use csp_train::model::{CspModel, LoadedPolicy};
+use csp_train::trainer::{Trainer, device};
+use rand::SeedableRng;
+use std::path::{Path, PathBuf};
+
+/// Trains contextual symbolic policies (CSP) with candle.
+///
+/// With no sub-command, trains a new run: `csp-train --env cartpole-fl-ood --out runs/cp`
+/// uses the family's CPU setting and seed 0; `--setting paper` selects the paper's numbers.
+/// Every field of the configuration can be set by a flag below or in a TOML/JSON file given
+/// with `--config` (flags win). The resolved configuration, checkpoints, metrics.csv and PNG
+/// plots go to the run directory.
+#[derive(Parser, Debug)]
+#[command(name = "csp-train", version, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    train: TrainArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Trains a new run (the same as giving no sub-command).
+    Train(TrainArgs),
+    /// Continues a run from its newest checkpoint, exactly where it stopped.
+    Resume(ResumeArgs),
+    /// Evaluates a checkpoint with the evaluation protocol (the deployed policy).
+    Evaluate(EvaluateArgs),
+    /// Writes a context file (ctx.json) for a task: the transitions of the evaluation
+    /// protocol's prior trajectories, for `csp-export --task`.
+    CollectContext(CollectArgs),
+    /// Prints the resolved configuration (TOML) without training.
+    ShowConfig(ShowArgs),
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Run directory to create.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// TOML (.toml) or JSON file with any configuration fields.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// No progress bar or per-iteration lines.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    fields: ConfigOverrides,
+}
+
+#[derive(Args, Debug)]
+struct ResumeArgs {
+    /// Run directory to continue.
+    #[arg(long)]
+    run: PathBuf,
+    /// Train until this many iterations in total (extends a finished run).
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Compute device for this session.
+    #[arg(long)]
+    device: Option<String>,
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct EvaluateArgs {
+    /// Run directory (its newest checkpoint), checkpoint directory or model.safetensors.
+    #[arg(long)]
+    run: PathBuf,
+    /// Which tasks: `test`, `train` or `all`.
+    #[arg(long, default_value = "test")]
+    tasks: String,
+    /// Evaluation runs per task (default: the run's eval_runs).
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Seed of the evaluation's RNG (prior z samples, resets).
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args, Debug)]
+struct CollectArgs {
+    /// Run directory, checkpoint directory or model.safetensors.
+    #[arg(long)]
+    run: PathBuf,
+    /// Index of one of the run's test tasks.
+    #[arg(long, conflicts_with = "task")]
+    test_task: Option<usize>,
+    /// Index of one of the run's train tasks.
+    #[arg(long, conflicts_with_all = ["task", "test_task"])]
+    train_task: Option<usize>,
+    /// A task's parameters as JSON, e.g. '{"force_mag": 6.0, "length": 0.75}'.
+    #[arg(long)]
+    task: Option<String>,
+    /// Output file.
+    #[arg(long, default_value = "ctx.json")]
+    out: PathBuf,
+    /// Seed of the prior z samples and resets.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Free-text label stored in the file.
+    #[arg(long)]
+    label: Option<String>,
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+#[derive(Args, Debug)]
+struct ShowArgs {
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    fields: ConfigOverrides,
+}
+
+/// Thread settings for candle, applied before any thread exists. Matrix products use
+/// `RAYON_NUM_THREADS` (default: all available cores; unset, candle re-reads /proc/cpuinfo on
+/// every product). Elementwise ops run on one thread (`CANDLE_NUM_THREADS=1`): candle's
+/// spinning barrier pool is slower than one thread on these tensor sizes, and much slower
+/// on a loaded machine. Values already in the environment win.
+fn set_thread_defaults() {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for (key, value) in [("RAYON_NUM_THREADS", cores.to_string()), ("CANDLE_NUM_THREADS", "1".to_string())] {
+        if std::env::var_os(key).is_none() {
+            // SAFETY: called first thing in `main`, before any other thread is spawned, so no
+            // other thread can be reading the environment concurrently.
+            unsafe { std::env::set_var(key, value) };
+        }
+    }
+}
+
+fn main() {
+    set_thread_defaults();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => train(cli.train),
+        Some(Command::Train(a)) => train(a),
+        Some(Command::Resume(a)) => resume(a),
+        Some(Command::Evaluate(a)) => evaluate(a),
+        Some(Command::CollectContext(a)) => collect(a),
+        Some(Command::ShowConfig(a)) => show(a),
+    };
+    if let Err(e) = result {
+        eprintln!("csp-train: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn train(a: TrainArgs) -> Result<()> {
+    let Some(out) = a.out else {
+        bail!("no run directory: pass --out DIR (see --help)");
+    };
+    let cfg = resolve(&a.fields, a.config.as_deref())?;
+    let mut t = Trainer::create(cfg, &out)?;
+    run(&mut t, a.quiet)
+}
+
+fn resume(a: ResumeArgs) -> Result<()> {
+    let o = ConfigOverrides {
+        iterations: a.iterations,
+        device: a.device,
+        ..Default::default()
+    };
+    let mut t = Trainer::resume(&a.run, &o)?;
+    if !a.quiet {
+        eprintln!("resuming {} at iteration {}", a.run.display(), t.iteration());
+    }
+    run(&mut t, a.quiet)
+}
+
+fn run(t: &mut Trainer, quiet: bool) -> Result<()> {
+    t.progress = !quiet;
+    t.verbose = !quiet;
+    let s = t.run()?;
+    println!(
+        "{}: {} iterations, {} env steps, {} gradient steps, {:.0} s; last test return {}, train return {}",
+        t.run_dir().display(),
+        s.iterations,
+        s.env_steps,
+        s.grad_steps,
+        s.wall_s,
+        s.last_test_return.map_or("-".into(), |v| format!("{v:.2}")),
+        s.last_train_return.map_or("-".into(), |v| format!("{v:.2}")),
+    );
+    Ok(())
+}
+
+fn evaluate(a: EvaluateArgs) -> Result<()> {
+    let dev = device(&a.device)?;
+    let p = LoadedPolicy::load(&a.run, &dev)?;
+    let family = csp_envs::family(&p.config.env)?;
+    let runs = a.runs.unwrap_or(p.config.eval_runs);
+    let sets: Vec<(&str, &Vec<csp_envs::Task>)> = match a.tasks.as_str() {
+        "test" => vec![("test", &p.tasks.test)],
+        "train" => vec![("train", &p.tasks.train)],
+        "all" => vec![("train", &p.tasks.train), ("test", &p.tasks.test)],
+        other => bail!("--tasks: expected test, train or all, got `{other}`"),
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
+    let mut json = serde_json::Map::new();
+    json.insert("checkpoint".into(), p.source.display().to_string().into());
+    json.insert("iteration".into(), p.iteration.into());
+    json.insert("runs_per_task".into(), runs.into());
+    println!("{} (iteration {}), {runs} run(s) per task, deployed policy", p.source.display(), p.iteration);
+    for (name, tasks) in sets {
+        let s = evaluate_tasks(&p.model, family.as_ref(), tasks, runs, p.config.eval_prior_trajectories, &mut rng)?;
+        for (i, (t, r)) in tasks.iter().zip(&s.per_task).enumerate() {
+            println!("  {name} task {i:2} {}: {r:.2}", serde_json::to_string(t)?);
+        }
+        println!("  {name} mean return: {:.2} (kept paths {:.1})", s.mean_return, s.mean_kept_paths);
+        json.insert(
+            name.into(),
+            serde_json::json!({"mean_return": s.mean_return, "per_task": s.per_task, "mean_kept_paths": s.mean_kept_paths}),
+        );
+    }
+    if let Some(path) = a.json {
+        csp_train::fsutil::write_atomic(&path, serde_json::to_string_pretty(&json)?.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn collect(a: CollectArgs) -> Result<()> {
+    let dev = device(&a.device)?;
+    let model = CspModel::load(&a.run, &dev)?;
+    let (task, label) = match (a.test_task, a.train_task, &a.task) {
+        (Some(i), None, None) => {
+            let t = model.test_tasks();
+            let task = t.get(i).cloned().with_context(|| format!("--test-task {i}: the run has {} test tasks", t.len()))?;
+            (task, format!("test task {i}"))
+        }
+        (None, Some(i), None) => {
+            let t = model.train_tasks();
+            let task = t.get(i).cloned().with_context(|| format!("--train-task {i}: the run has {} train tasks", t.len()))?;
+            (task, format!("train task {i}"))
+        }
+        (None, None, Some(json)) => (
+            serde_json::from_str(json).with_context(|| format!("--task: expected a JSON object, got `{json}`"))?,
+            "given task".to_string(),
+        ),
+        _ => bail!("choose the task with one of --test-task N, --train-task N or --task JSON"),
+    };
+    let mut ctx: ContextFile = collect_context(&model, &task, a.seed)?;
+    ctx.run = a.run.display().to_string();
+    ctx.label = Some(a.label.unwrap_or(label));
+    ctx.save(Path::new(&a.out))?;
+    println!("{}: {} transitions of {}", a.out.display(), ctx.transitions.len(), serde_json::to_string(&task)?);
+    Ok(())
+}
+
+fn show(a: ShowArgs) -> Result<()> {
+    let cfg = resolve(&a.fields, a.config.as_deref())?;
+    print!("{}", cfg.to_toml()?);
+    Ok(())
+}

@@ -1,0 +1,543 @@
+//! The training loop: Algorithm 1 with PEARL's data schedule (spec section 6).
+//!
+//! ```text
+//! iteration 0 only: collect `initial_steps` per train task, z from the prior
+//! every iteration t:
+//!     tau, l_target <- schedule(t)
+//!     repeat tasks_per_iteration: pick a train task, clear its encoder buffer,
+//!         collect prior_steps (z ~ prior; RL + encoder buffers),
+//!         collect posterior_steps (z ~ posterior of its encoder buffer; RL buffer only)
+//!     repeat train_steps_per_iteration: sample a meta-batch of tasks, one gradient step
+//!     evaluate (train and test tasks, the deployed policy), write metrics, plots, checkpoint
+//! ```
+//!
+//! Reproducibility: four RNG streams derived from the run seed (initial weights, collection,
+//! sampling of tasks/replay/context, training noise), plus one per evaluation. Their positions
+//! are checkpointed with everything else, so a resumed run continues exactly as if it had not
+//! stopped. Single-task mode is the same loop with one task and no encoder.
+
+use crate::agent::Agent;
+use crate::checkpoint::{self, CheckpointData, RngState, RunState};
+use crate::collect::{Collected, TaskBuffers, ZSource, collect};
+use crate::config::{TrainConfig, family_defaults};
+use crate::evaluate::{EvalSummary, evaluate_tasks};
+use crate::metrics::{Metrics, Row};
+use crate::noise::Noise;
+use crate::params::HostTensors;
+use crate::sac::{StepBatch, StepParams, StepStats};
+use crate::schedule;
+use anyhow::{Context, Result, bail};
+use candle_core::Device;
+use csp_envs::{Env, EnvSpec, Task, TaskFamily, TaskSet};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// RNG stream ids (`ChaCha8Rng::set_stream`) under the run seed.
+const STREAM_INIT: u64 = 0;
+const STREAM_COLLECT: u64 = 1;
+const STREAM_SAMPLE: u64 = 2;
+const STREAM_NOISE: u64 = 3;
+/// Evaluation of iteration `t` uses stream `STREAM_EVAL + 2t` (train tasks) and `+ 1` (test).
+const STREAM_EVAL: u64 = 1000;
+
+fn stream(seed: u64, id: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(id);
+    r
+}
+
+/// The compute device named by `--device`.
+pub fn device(name: &str) -> Result<Device> {
+    match name {
+        "cpu" => Ok(Device::Cpu),
+        "cuda" => Device::new_cuda(0).context("opening CUDA device 0 (built with the `cuda` feature?)"),
+        s if s.starts_with("cuda:") => {
+            let n: usize = s[5..].parse().with_context(|| format!("device `{s}`: expected cuda:N"))?;
+            Device::new_cuda(n).with_context(|| format!("opening CUDA device {n} (built with the `cuda` feature?)"))
+        }
+        s => bail!("unknown device `{s}`: expected cpu, cuda or cuda:N"),
+    }
+}
+
+/// The task set of a run: the family's sampled sets, or the one task of single-task mode.
+pub fn task_set(cfg: &TrainConfig, family: &dyn TaskFamily) -> Result<TaskSet> {
+    if !cfg.single_task {
+        return Ok(family.sample_tasks(cfg.seed));
+    }
+    let task = match cfg.task_override()? {
+        Some(t) => t,
+        None => default_single_task(family, cfg.seed)?,
+    };
+    Ok(TaskSet {
+        train: vec![task.clone()],
+        test: vec![task],
+    })
+}
+
+/// Single-task mode's default: the family's standard task (Gym's cart-pole, Gym's lunar
+/// gravity -10) or, for the MuJoCo families, the first train task of the seed.
+pub fn default_single_task(family: &dyn TaskFamily, seed: u64) -> Result<Task> {
+    let json = match family.name() {
+        "cartpole-fl-ood" => r#"{"force_mag": 10.0, "length": 0.5}"#,
+        "lunarlander-params" => r#"{"gravity": -10.0}"#,
+        _ => return Ok(family.sample_tasks(seed).train[0].clone()),
+    };
+    Ok(serde_json::from_str(json)?)
+}
+
+/// What a finished (or stopped) run reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSummary {
+    pub iterations: usize,
+    pub env_steps: u64,
+    pub grad_steps: u64,
+    pub wall_s: f64,
+    pub last_test_return: Option<f64>,
+    pub last_train_return: Option<f64>,
+}
+
+/// A training run bound to its directory.
+pub struct Trainer {
+    pub cfg: TrainConfig,
+    run_dir: PathBuf,
+    family: Box<dyn TaskFamily>,
+    spec: EnvSpec,
+    tasks: TaskSet,
+    env: Box<dyn Env>,
+    pub agent: Agent,
+    buffers: TaskBuffers,
+    rng_collect: ChaCha8Rng,
+    rng_sample: ChaCha8Rng,
+    rng_noise: ChaCha8Rng,
+    state: RunState,
+    metrics: Metrics,
+    device: Device,
+    /// Show a progress bar (when stderr is a terminal).
+    pub progress: bool,
+    /// Print one line per iteration.
+    pub verbose: bool,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("run_dir", &self.run_dir)
+            .field("iteration", &self.state.iteration)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Trainer {
+    /// A new run in `run_dir` (created). Refuses a directory that already holds a run.
+    pub fn create(cfg: TrainConfig, run_dir: &Path) -> Result<Self> {
+        cfg.validate()?;
+        if run_dir.join("config.toml").exists() {
+            bail!(
+                "{} already holds a run; continue it with `csp-train resume --run {}` or choose another --out",
+                run_dir.display(),
+                run_dir.display()
+            );
+        }
+        std::fs::create_dir_all(run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+        crate::fsutil::write_atomic(&run_dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
+        Self::build(cfg, run_dir)
+    }
+
+    fn build(cfg: TrainConfig, run_dir: &Path) -> Result<Self> {
+        let device = device(&cfg.device)?;
+        let family = csp_envs::family(&cfg.env)?;
+        let spec = family.spec();
+        let tasks = task_set(&cfg, family.as_ref())?;
+        let env = family.make_env()?;
+        let mut rng_init = stream(cfg.seed, STREAM_INIT);
+        let agent = Agent::new(&cfg, &spec, &device, &mut rng_init)?;
+        let buffers = TaskBuffers::new(tasks.train.len(), spec.obs_dim, spec.action_dim, cfg.replay_capacity);
+        Ok(Self {
+            rng_collect: stream(cfg.seed, STREAM_COLLECT),
+            rng_sample: stream(cfg.seed, STREAM_SAMPLE),
+            rng_noise: stream(cfg.seed, STREAM_NOISE),
+            state: RunState {
+                iteration: 0,
+                env_steps: 0,
+                grad_steps: 0,
+                wall_s: 0.0,
+                rngs: BTreeMap::new(),
+                adam_steps: BTreeMap::new(),
+            },
+            metrics: Metrics::default(),
+            run_dir: run_dir.to_path_buf(),
+            cfg,
+            family,
+            spec,
+            tasks,
+            env,
+            agent,
+            buffers,
+            device,
+            progress: true,
+            verbose: true,
+        })
+    }
+
+    /// Reopens a run at its newest checkpoint. `overrides` may change fields that do not
+    /// affect shapes (e.g. `iterations` to extend a run); anything else is refused.
+    pub fn resume(run_dir: &Path, overrides: &crate::config::ConfigOverrides) -> Result<Self> {
+        let cfg_path = run_dir.join("config.toml");
+        let saved = TrainConfig::load(&cfg_path)?;
+        let mut cfg = saved.clone();
+        overrides.apply(&mut cfg);
+        cfg.validate()?;
+        check_resumable(&saved, &cfg)?;
+        if cfg != saved {
+            crate::fsutil::write_atomic(&cfg_path, cfg.to_toml()?.as_bytes())?;
+        }
+        let mut t = Self::build(cfg, run_dir)?;
+        let Some(dir) = checkpoint::latest(run_dir)? else {
+            // Killed before the first checkpoint: start over, nothing was kept.
+            return Ok(t);
+        };
+        let model = checkpoint::read_model(&dir)?;
+        let origin = model.path.display().to_string();
+        t.agent.ps.load_prefix(&model.tensors, "", &origin)?;
+        let (optim, replay, state) = checkpoint::read_training_state(&dir)?;
+        for opt in t.agent.optimizers_mut() {
+            let name = opt_name(opt);
+            let step = *state
+                .adam_steps
+                .get(&name)
+                .with_context(|| format!("{}: no step count for optimizer `{name}`", dir.display()))?;
+            opt.load_state(&optim, step, &origin)?;
+        }
+        let n = t.buffers.rl.len();
+        for i in 0..n {
+            t.buffers.rl[i].load_from(&format!("rl.{i}"), &replay, &origin)?;
+            t.buffers.enc[i].load_from(&format!("enc.{i}"), &replay, &origin)?;
+        }
+        let rng = |k: &str| -> Result<ChaCha8Rng> {
+            state
+                .rngs
+                .get(k)
+                .with_context(|| format!("{}: no state for RNG stream `{k}`", dir.display()))?
+                .restore()
+        };
+        t.rng_collect = rng("collect")?;
+        t.rng_sample = rng("sample")?;
+        t.rng_noise = rng("noise")?;
+        let metrics_path = run_dir.join("metrics.csv");
+        if metrics_path.exists() {
+            let mut m = Metrics::load(&metrics_path)?;
+            m.rows.retain(|r| r.get("iteration").is_some_and(|i| (i as usize) < state.iteration));
+            t.metrics = m;
+        }
+        t.state = state;
+        Ok(t)
+    }
+
+    pub fn run_dir(&self) -> &Path {
+        &self.run_dir
+    }
+
+    pub fn iteration(&self) -> usize {
+        self.state.iteration
+    }
+
+    pub fn metrics(&self) -> &Metrics {
+        &self.metrics
+    }
+
+    pub fn tasks(&self) -> &TaskSet {
+        &self.tasks
+    }
+
+    /// Trains until `cfg.iterations` are complete.
+    pub fn run(&mut self) -> Result<RunSummary> {
+        let total = self.cfg.iterations as u64 * self.cfg.train_steps_per_iteration as u64;
+        let pb = if self.progress {
+            ProgressBar::new(total)
+        } else {
+            ProgressBar::hidden()
+        };
+        pb.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:36} {pos}/{len} steps (ETA {eta}) {msg}")
+                .expect("valid template"),
+        );
+        pb.set_position(self.state.iteration as u64 * self.cfg.train_steps_per_iteration as u64);
+        pb.reset_eta();
+        while self.state.iteration < self.cfg.iterations {
+            let row = self.iterate(&pb)?;
+            let it = self.state.iteration - 1;
+            let msg = format!(
+                "it {it}: test {} train {} L0 {:.4} q_loss {:.3}",
+                fmt_opt(row.get("test_return")),
+                fmt_opt(row.get("train_return")),
+                row.get("expected_l0").unwrap_or(f64::NAN),
+                row.get("q_loss").unwrap_or(f64::NAN),
+            );
+            pb.set_message(msg.clone());
+            if self.verbose && pb.is_hidden() {
+                eprintln!("{msg} [{:.0} s]", self.state.wall_s);
+            }
+        }
+        pb.finish_and_clear();
+        let last = self.metrics.rows.iter().rev().find(|r| r.get("test_return").is_some());
+        Ok(RunSummary {
+            iterations: self.state.iteration,
+            env_steps: self.state.env_steps,
+            grad_steps: self.state.grad_steps,
+            wall_s: self.state.wall_s,
+            last_test_return: last.and_then(|r| r.get("test_return")),
+            last_train_return: last.and_then(|r| r.get("train_return")),
+        })
+    }
+
+    fn collect_task(&mut self, task: usize, steps: usize, source: ZSource, to_encoder: bool) -> Result<Collected> {
+        if steps == 0 {
+            return Ok(Collected::default());
+        }
+        self.env.set_task(&self.tasks.train[task])?;
+        collect(
+            &self.agent.model,
+            self.env.as_mut(),
+            &mut self.buffers,
+            task,
+            steps,
+            source,
+            to_encoder,
+            self.cfg.context_size,
+            &mut self.rng_collect,
+        )
+    }
+
+    /// One full iteration; returns its metrics row.
+    fn iterate(&mut self, pb: &ProgressBar) -> Result<Row> {
+        let it = self.state.iteration;
+        let start = Instant::now();
+        let sched = schedule::at(it, self.cfg.schedule_iterations, self.cfg.temperature_target, self.cfg.l0_target_ratio);
+        let n_train = self.tasks.train.len();
+
+        // Data.
+        let collect_start = Instant::now();
+        let mut collected = Collected::default();
+        let add = |c: Collected, total: &mut Collected| {
+            total.steps += c.steps;
+            total.episodes += c.episodes;
+            total.return_sum += c.return_sum;
+        };
+        if it == 0 {
+            for task in 0..n_train {
+                let c = self.collect_task(task, self.cfg.initial_steps, ZSource::Prior, true)?;
+                add(c, &mut collected);
+            }
+        }
+        let refresh = if self.cfg.single_task { 1 } else { self.cfg.tasks_per_iteration };
+        for _ in 0..refresh {
+            let task = self.rng_sample.random_range(0..n_train);
+            if self.cfg.prior_steps > 0 {
+                self.buffers.enc[task].clear();
+            }
+            let c = self.collect_task(task, self.cfg.prior_steps, ZSource::Prior, true)?;
+            add(c, &mut collected);
+            let c = self.collect_task(task, self.cfg.posterior_steps, ZSource::Posterior, false)?;
+            add(c, &mut collected);
+        }
+        let collect_s = collect_start.elapsed().as_secs_f64();
+        self.state.env_steps += collected.steps as u64;
+
+        // Gradient steps.
+        let train_start = Instant::now();
+        let params = StepParams::from_config(&self.cfg);
+        let mut sums = [0.0f64; StepStats::NAMES.len()];
+        let steps = self.cfg.train_steps_per_iteration;
+        for k in 0..steps {
+            let batch = self.sample_batch()?;
+            let mut noise = Noise {
+                rng: &mut self.rng_noise,
+                device: &self.device,
+            };
+            let stats = self.agent.train_step(&batch, &params, sched, &mut noise)?;
+            if let Some(name) = stats.non_finite() {
+                let kept = match checkpoint::latest(&self.run_dir)? {
+                    Some(d) => format!("the last good checkpoint is kept: {}", d.display()),
+                    None => "no checkpoint was written yet".to_string(),
+                };
+                bail!(
+                    "training stopped: `{name}` is not finite at iteration {it}, gradient step {k} of {steps}; {kept}. \
+                     Resuming repeats the same steps; change a setting (e.g. a lower --learning-rate) in a new run."
+                );
+            }
+            for (s, v) in sums.iter_mut().zip(stats.values()) {
+                *s += v;
+            }
+            self.state.grad_steps += 1;
+            pb.inc(1);
+        }
+        let train_s = train_start.elapsed().as_secs_f64();
+
+        // Evaluation of the deployed policy.
+        let last = it + 1 == self.cfg.iterations;
+        let (train_eval, test_eval) = if it % self.cfg.eval_every == 0 || last {
+            (Some(self.evaluate_set(it, false)?), Some(self.evaluate_set(it, true)?))
+        } else {
+            (None, None)
+        };
+
+        self.state.wall_s += start.elapsed().as_secs_f64();
+        self.state.iteration += 1;
+        let mut row = Row::new();
+        row.set("iteration", it as f64);
+        row.set("env_steps", self.state.env_steps as f64);
+        row.set("grad_steps", self.state.grad_steps as f64);
+        row.set("wall_s", self.state.wall_s);
+        if collected.steps > 0 {
+            row.set("collect_steps_per_s", collected.steps as f64 / collect_s.max(1e-9));
+        }
+        if collected.episodes > 0 {
+            row.set("explore_return", collected.return_sum / collected.episodes as f64);
+        }
+        if steps > 0 {
+            row.set("ms_per_grad_step", 1000.0 * train_s / steps as f64);
+            for (name, s) in StepStats::NAMES.iter().zip(sums) {
+                row.set(name, s / steps as f64);
+            }
+        }
+        row.set("temperature", sched.temperature);
+        row.set("l0_target", sched.l0_target);
+        if let (Some(tr), Some(te)) = (&train_eval, &test_eval) {
+            row.set("train_return", tr.mean_return);
+            row.set("test_return", te.mean_return);
+            if self.agent.model.arch().is_some() {
+                row.set("train_kept_paths", tr.mean_kept_paths);
+                row.set("test_kept_paths", te.mean_kept_paths);
+            }
+        }
+        self.metrics.rows.push(row.clone());
+        self.metrics.save(&self.run_dir.join("metrics.csv"))?;
+        let title = format!("{} (seed {})", self.cfg.env, self.cfg.seed);
+        crate::plots::write_all(&self.run_dir, &self.metrics, &title)?;
+        if it % self.cfg.checkpoint_every == 0 || last {
+            self.save_checkpoint()?;
+        }
+        Ok(row)
+    }
+
+    /// The deployed policy on the test tasks (`test`) or the first train tasks.
+    pub fn evaluate_set(&self, iteration: usize, test: bool) -> Result<EvalSummary> {
+        let tasks: Vec<Task> = if test {
+            self.tasks.test.clone()
+        } else {
+            self.tasks.train.iter().take(self.cfg.eval_train_tasks.max(1)).cloned().collect()
+        };
+        let mut rng = stream(self.cfg.seed, STREAM_EVAL + 2 * iteration as u64 + test as u64);
+        evaluate_tasks(
+            &self.agent.model,
+            self.family.as_ref(),
+            &tasks,
+            self.cfg.eval_runs,
+            self.cfg.eval_prior_trajectories,
+            &mut rng,
+        )
+    }
+
+    /// A meta-batch: task indices, RL batches and contexts from the sampling stream.
+    fn sample_batch(&mut self) -> Result<StepBatch> {
+        let layout = self.agent.model.encoder.as_ref().map(|e| e.layout());
+        StepBatch::sample(
+            &self.buffers,
+            self.cfg.meta_batch,
+            self.cfg.batch_size,
+            self.cfg.context_size,
+            layout,
+            &mut self.rng_sample,
+            &self.device,
+        )
+    }
+
+    /// Writes a checkpoint of the current state (after verifying every parameter is finite).
+    pub fn save_checkpoint(&mut self) -> Result<PathBuf> {
+        let model = self.agent.ps.to_host("")?;
+        for name in model.names() {
+            let (_, data) = model.get(name).expect("listed");
+            if data.iter().any(|v| !v.is_finite()) {
+                bail!(
+                    "training stopped: parameter `{name}` is not finite after iteration {}; the checkpoint was not written",
+                    self.state.iteration - 1
+                );
+            }
+        }
+        let mut optim = HostTensors::default();
+        self.state.adam_steps.clear();
+        for opt in self.agent.optimizers() {
+            optim.extend(opt.state()?);
+            self.state.adam_steps.insert(opt_name(opt), opt.steps_taken());
+        }
+        let mut replay = HostTensors::default();
+        for i in 0..self.buffers.rl.len() {
+            self.buffers.rl[i].save_into(&format!("rl.{i}"), &mut replay);
+            self.buffers.enc[i].save_into(&format!("enc.{i}"), &mut replay);
+        }
+        self.state.rngs = [
+            ("collect", &self.rng_collect),
+            ("sample", &self.rng_sample),
+            ("noise", &self.rng_noise),
+        ]
+        .into_iter()
+        .map(|(k, r)| (k.to_string(), RngState::of(r)))
+        .collect();
+        checkpoint::save(
+            &self.run_dir,
+            &CheckpointData {
+                config: &self.cfg,
+                obs_dim: self.spec.obs_dim,
+                action_dim: self.spec.action_dim,
+                tasks: &self.tasks,
+                model,
+                optim,
+                replay,
+                state: self.state.clone(),
+            },
+            self.cfg.keep_checkpoints,
+        )
+    }
+}
+
+fn opt_name(opt: &crate::optim::Adam) -> String {
+    opt.params().first().map(|(n, _)| n.split('.').next().unwrap_or("").to_string()).unwrap_or_default()
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |x| format!("{x:.1}"))
+}
+
+/// Refuses overrides on resume that would change what was trained or how.
+fn check_resumable(saved: &TrainConfig, new: &TrainConfig) -> Result<()> {
+    let mut a = saved.clone();
+    let mut b = new.clone();
+    // Fields that may change between sessions.
+    for c in [&mut a, &mut b] {
+        c.iterations = 0;
+        c.eval_every = 1;
+        c.checkpoint_every = 1;
+        c.keep_checkpoints = 1;
+        c.device = String::new();
+    }
+    if a != b {
+        let sa = toml::to_string(&a).unwrap_or_default();
+        let sb = toml::to_string(&b).unwrap_or_default();
+        let diff: Vec<&str> = sb.lines().filter(|l| !sa.lines().any(|x| x == *l)).collect();
+        bail!(
+            "resume can only change iterations, eval_every, checkpoint_every, keep_checkpoints and device; \
+             these differ from the run's config.toml: {}",
+            diff.join("; ")
+        );
+    }
+    Ok(())
+}
+
+/// Defaults of the CPU setting for `family`, for callers that need a config without a file.
+pub fn cpu_config(family: &str) -> Result<TrainConfig> {
+    family_defaults(family, crate::config::Setting::Cpu)
+}
