@@ -133,6 +133,8 @@ fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
     let same64 = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
     let same32 = |a: f32, b: f32| a == b || (a.is_nan() && b.is_nan());
     for (p, st) in policies.iter().zip(&all_states) {
+        let mut prog64 = p.compile::<f64>().unwrap();
+        let mut prog32 = p.compile::<f32>().unwrap();
         for s in st {
             let s32: Vec<f32> = s.iter().map(|&x| x as f32).collect();
             let mut want64: Vec<f64> = p.actions.iter().map(|e| e.eval(s)).collect();
@@ -149,6 +151,16 @@ fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
                 .map(|(i, &f)| output_transform(f, p.meta.action_low[i], p.meta.action_high[i]))
                 .collect();
             want32.extend(acts);
+            // The runtime's compiled program gives the same actions.
+            let a = p.action_dim();
+            let mut act64 = vec![0.0; a];
+            prog64.act(s, &mut act64);
+            let mut act32 = vec![0.0f32; a];
+            prog32.act(&s32, &mut act32);
+            for i in 0..a {
+                assert!(same64(act64[i], want64[a + i]), "Program<f64> at {s:?}");
+                assert!(same32(act32[i], want32[a + i]), "Program<f32> at {s:?}");
+            }
             for w in want64 {
                 let got = f64::from_bits(u64::from_str_radix(lines.next().unwrap(), 16).unwrap());
                 assert!(same64(got, w), "f64 at {s:?}: compiled {got}, runtime {w}");
