@@ -285,16 +285,52 @@ fn functions(
         .iter()
         .map(|e| infix::print(e, &sp))
         .collect();
-    if a == 1 {
+    if a == 1 && exprs[0].len() <= WRAP_AT {
         let _ = writeln!(out, "    [{}]", exprs[0]);
     } else {
         let _ = writeln!(out, "    [");
         for e in exprs {
-            let _ = writeln!(out, "        {e},");
+            let _ = writeln!(out, "        {},", wrap_sum(&e, "            "));
         }
         let _ = writeln!(out, "    ]");
     }
     let _ = writeln!(out, "}}");
+}
+
+/// Formulas longer than this are written one top-level term per line.
+const WRAP_AT: usize = 80;
+
+/// `s` with a line break before each `+` or `-` between top-level terms (outside brackets),
+/// when it is longer than [`WRAP_AT`].
+fn wrap_sum(s: &str, indent: &str) -> String {
+    if s.len() <= WRAP_AT {
+        return s.to_string();
+    }
+    let mut out = String::with_capacity(s.len() + 64);
+    let mut depth = 0i32;
+    let bytes = s.as_bytes();
+    let mut i = 0;
+    while i < bytes.len() {
+        let c = bytes[i];
+        match c {
+            b'(' | b'[' => depth += 1,
+            b')' | b']' => depth -= 1,
+            _ => {}
+        }
+        let binary = depth == 0
+            && c == b' '
+            && i + 2 < bytes.len()
+            && matches!(bytes[i + 1], b'+' | b'-')
+            && bytes[i + 2] == b' ';
+        if binary {
+            out.push('\n');
+            out.push_str(indent);
+        } else {
+            out.push(c as char);
+        }
+        i += 1;
+    }
+    out
 }
 
 fn helpers(out: &mut String, float: Float, ops: &BTreeSet<Op>) {
@@ -386,6 +422,19 @@ mod tests {
         assert!(!valid_local("obs"));
         assert!(!valid_local("\\dot{x}"));
         assert!(!valid_local("2x"));
+    }
+
+    #[test]
+    fn long_sums_break_before_top_level_terms() {
+        let long = format!("{} + libm::sin(a - b) - 2.0 * (c + d)", "x".repeat(80));
+        assert_eq!(
+            wrap_sum(&long, "  "),
+            format!(
+                "{}\n  + libm::sin(a - b)\n  - 2.0 * (c + d)",
+                "x".repeat(80)
+            )
+        );
+        assert_eq!(wrap_sum("a + b", "  "), "a + b");
     }
 
     #[test]
