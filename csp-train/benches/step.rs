@@ -77,23 +77,44 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Median ms per gradient step of `cfg` at sizes `obs`/`act`, and the phase profile.
-fn bench_steps(cfg: &TrainConfig, obs: usize, act: usize, steps: usize) -> Result<(f64, PhaseTimes)> {
+fn bench_steps(
+    cfg: &TrainConfig,
+    obs: usize,
+    act: usize,
+    steps: usize,
+) -> Result<(f64, PhaseTimes)> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut agent = Agent::new(cfg, &spec(obs, act), &dev, &mut rng)?;
     let buffers = random_buffers(cfg.meta_batch.max(10), obs, act, &mut rng);
     let layout = agent.model.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(cfg);
-    let sched = schedule::at(5, cfg.schedule_iterations, cfg.temperature_target, cfg.l0_target_ratio);
+    let sched = schedule::at(
+        5,
+        cfg.schedule_iterations,
+        cfg.temperature_target,
+        cfg.l0_target_ratio,
+    );
     let mut noise_rng = ChaCha8Rng::seed_from_u64(1);
     let mut times = Vec::new();
     for k in 0..steps + 3 {
-        let batch = StepBatch::sample(&buffers, cfg.meta_batch, cfg.batch_size, cfg.context_size, layout, &mut rng, &dev)?;
+        let batch = StepBatch::sample(
+            &buffers,
+            cfg.meta_batch,
+            cfg.batch_size,
+            cfg.context_size,
+            layout,
+            &mut rng,
+            &dev,
+        )?;
         if k == 3 {
             agent.timer = Some(PhaseTimes::default());
         }
         let t0 = Instant::now();
-        let mut noise = Noise { rng: &mut noise_rng, device: &dev };
+        let mut noise = Noise {
+            rng: &mut noise_rng,
+            device: &dev,
+        };
         agent.train_step(&batch, &params, sched, &mut noise)?;
         if k >= 3 {
             times.push(t0.elapsed().as_secs_f64() * 1000.0);
@@ -117,9 +138,29 @@ fn collection_speed(family: &str) -> Result<f64> {
     let t0 = Instant::now();
     let mut steps = 0;
     while t0.elapsed().as_secs_f64() < 2.0 {
-        let c = collect(&agent.model, env.as_mut(), &mut buffers, 0, 2000, ZSource::Prior, true, 100, &mut rng)?;
+        let c = collect(
+            &agent.model,
+            env.as_mut(),
+            &mut buffers,
+            0,
+            2000,
+            ZSource::Prior,
+            true,
+            100,
+            &mut rng,
+        )?;
         steps += c.steps;
-        let c = collect(&agent.model, env.as_mut(), &mut buffers, 0, 2000, ZSource::Posterior, false, 100, &mut rng)?;
+        let c = collect(
+            &agent.model,
+            env.as_mut(),
+            &mut buffers,
+            0,
+            2000,
+            ZSource::Posterior,
+            false,
+            100,
+            &mut rng,
+        )?;
         steps += c.steps;
     }
     Ok(steps as f64 / t0.elapsed().as_secs_f64())
@@ -127,12 +168,21 @@ fn collection_speed(family: &str) -> Result<f64> {
 
 fn child() -> Result<()> {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "?".into());
-    let steps: usize = std::env::var("CSP_BENCH_STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(15);
+    let steps: usize = std::env::var("CSP_BENCH_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(15);
     let paper_cp = family_defaults("cartpole-fl-ood", Setting::Paper)?;
     let paper_hop = family_defaults("hopper-params", Setting::Paper)?;
     let cpu_cp = family_defaults("cartpole-fl-ood", Setting::Cpu)?;
     let cases = [
-        ("cart-pole, paper sizes", &paper_cp, 4, 1, Some(TORCH_CARTPOLE)),
+        (
+            "cart-pole, paper sizes",
+            &paper_cp,
+            4,
+            1,
+            Some(TORCH_CARTPOLE),
+        ),
         ("hopper, paper sizes", &paper_hop, 11, 3, Some(TORCH_HOPPER)),
         ("cart-pole, CPU setting", &cpu_cp, 4, 1, None),
     ];
@@ -155,7 +205,9 @@ fn child() -> Result<()> {
     }
     for fam in ["cartpole-fl-ood", "lunarlander-params"] {
         match collection_speed(fam) {
-            Ok(sps) => println!("  collection, {fam}: {sps:.0} env steps/s (untrained CSP policy, prior + posterior)"),
+            Ok(sps) => println!(
+                "  collection, {fam}: {sps:.0} env steps/s (untrained CSP policy, prior + posterior)"
+            ),
             Err(e) => println!("  collection, {fam}: unavailable ({e})"),
         }
     }

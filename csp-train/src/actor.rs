@@ -110,7 +110,6 @@ pub enum Actor {
 
 impl SymbolicActor {
     /// Parameters under `actor.`; `latent_dim == 0` gives the single-task (free) version.
-    #[expect(clippy::too_many_arguments, reason = "the actor's full description")]
     pub fn new(
         ps: &mut ParamStore,
         arch: &SymbolicArch,
@@ -225,6 +224,7 @@ impl Actor {
     /// Actions for states `obs: [T, B, n]` of `T` tasks with context `z: [T, L]` (already
     /// detached; `None` in single-task mode). `l0_target` is the current L_select budget
     /// (a ratio of all weights).
+    #[expect(clippy::too_many_arguments, reason = "one forward pass's inputs")]
     pub fn sample(
         &self,
         obs: &Tensor,

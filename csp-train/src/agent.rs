@@ -93,7 +93,7 @@ impl PolicyModel {
             return Ok((Vec::new(), Vec::new()));
         };
         let w = enc.layout().width();
-        if rows.is_empty() || rows.len() % w != 0 {
+        if rows.is_empty() || !rows.len().is_multiple_of(w) {
             bail!(
                 "context of {} values is not a whole number of {w}-value rows",
                 rows.len()

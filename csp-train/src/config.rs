@@ -421,7 +421,7 @@ impl TrainConfig {
                 self.temperature_target
             );
         }
-        if !(self.actor_grad_clip > 0.0) {
+        if self.actor_grad_clip.is_nan() || self.actor_grad_clip <= 0.0 {
             bail!(
                 "config field `actor_grad_clip` must be positive, got {}",
                 self.actor_grad_clip

@@ -134,7 +134,10 @@ struct ShowArgs {
 /// on a loaded machine. Values already in the environment win.
 fn set_thread_defaults() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    for (key, value) in [("RAYON_NUM_THREADS", cores.to_string()), ("CANDLE_NUM_THREADS", "1".to_string())] {
+    for (key, value) in [
+        ("RAYON_NUM_THREADS", cores.to_string()),
+        ("CANDLE_NUM_THREADS", "1".to_string()),
+    ] {
         if std::env::var_os(key).is_none() {
             // SAFETY: called first thing in `main`, before any other thread is spawned, so no
             // other thread can be reading the environment concurrently.
@@ -177,7 +180,11 @@ fn resume(a: ResumeArgs) -> Result<()> {
     };
     let mut t = Trainer::resume(&a.run, &o)?;
     if !a.quiet {
-        eprintln!("resuming {} at iteration {}", a.run.display(), t.iteration());
+        eprintln!(
+            "resuming {} at iteration {}",
+            a.run.display(),
+            t.iteration()
+        );
     }
     run(&mut t, a.quiet)
 }
@@ -194,7 +201,8 @@ fn run(t: &mut Trainer, quiet: bool) -> Result<()> {
         s.grad_steps,
         s.wall_s,
         s.last_test_return.map_or("-".into(), |v| format!("{v:.2}")),
-        s.last_train_return.map_or("-".into(), |v| format!("{v:.2}")),
+        s.last_train_return
+            .map_or("-".into(), |v| format!("{v:.2}")),
     );
     Ok(())
 }
@@ -215,13 +223,27 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
     json.insert("checkpoint".into(), p.source.display().to_string().into());
     json.insert("iteration".into(), p.iteration.into());
     json.insert("runs_per_task".into(), runs.into());
-    println!("{} (iteration {}), {runs} run(s) per task, deployed policy", p.source.display(), p.iteration);
+    println!(
+        "{} (iteration {}), {runs} run(s) per task, deployed policy",
+        p.source.display(),
+        p.iteration
+    );
     for (name, tasks) in sets {
-        let s = evaluate_tasks(&p.model, family.as_ref(), tasks, runs, p.config.eval_prior_trajectories, &mut rng)?;
+        let s = evaluate_tasks(
+            &p.model,
+            family.as_ref(),
+            tasks,
+            runs,
+            p.config.eval_prior_trajectories,
+            &mut rng,
+        )?;
         for (i, (t, r)) in tasks.iter().zip(&s.per_task).enumerate() {
             println!("  {name} task {i:2} {}: {r:.2}", serde_json::to_string(t)?);
         }
-        println!("  {name} mean return: {:.2} (kept paths {:.1})", s.mean_return, s.mean_kept_paths);
+        println!(
+            "  {name} mean return: {:.2} (kept paths {:.1})",
+            s.mean_return, s.mean_kept_paths
+        );
         json.insert(
             name.into(),
             serde_json::json!({"mean_return": s.mean_return, "per_task": s.per_task, "mean_kept_paths": s.mean_kept_paths}),
@@ -239,16 +261,22 @@ fn collect(a: CollectArgs) -> Result<()> {
     let (task, label) = match (a.test_task, a.train_task, &a.task) {
         (Some(i), None, None) => {
             let t = model.test_tasks();
-            let task = t.get(i).cloned().with_context(|| format!("--test-task {i}: the run has {} test tasks", t.len()))?;
+            let task = t
+                .get(i)
+                .cloned()
+                .with_context(|| format!("--test-task {i}: the run has {} test tasks", t.len()))?;
             (task, format!("test task {i}"))
         }
         (None, Some(i), None) => {
             let t = model.train_tasks();
-            let task = t.get(i).cloned().with_context(|| format!("--train-task {i}: the run has {} train tasks", t.len()))?;
+            let task = t.get(i).cloned().with_context(|| {
+                format!("--train-task {i}: the run has {} train tasks", t.len())
+            })?;
             (task, format!("train task {i}"))
         }
         (None, None, Some(json)) => (
-            serde_json::from_str(json).with_context(|| format!("--task: expected a JSON object, got `{json}`"))?,
+            serde_json::from_str(json)
+                .with_context(|| format!("--task: expected a JSON object, got `{json}`"))?,
             "given task".to_string(),
         ),
         _ => bail!("choose the task with one of --test-task N, --train-task N or --task JSON"),
@@ -257,7 +285,12 @@ fn collect(a: CollectArgs) -> Result<()> {
     ctx.run = a.run.display().to_string();
     ctx.label = Some(a.label.unwrap_or(label));
     ctx.save(Path::new(&a.out))?;
-    println!("{}: {} transitions of {}", a.out.display(), ctx.transitions.len(), serde_json::to_string(&task)?);
+    println!(
+        "{}: {} transitions of {}",
+        a.out.display(),
+        ctx.transitions.len(),
+        serde_json::to_string(&task)?
+    );
     Ok(())
 }
 

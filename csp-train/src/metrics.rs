@@ -93,17 +93,27 @@ impl Metrics {
 
     /// Reads a file written by [`Metrics::save`].
     pub fn load(path: &Path) -> Result<Metrics> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut lines = text.lines();
         let header = lines.next().unwrap_or_default();
         if header != COLUMNS.join(",") {
-            bail!("{}: unexpected header (written by another version?)", path.display());
+            bail!(
+                "{}: unexpected header (written by another version?)",
+                path.display()
+            );
         }
         let mut rows = Vec::new();
         for (k, line) in lines.enumerate() {
             let cells: Vec<&str> = line.split(',').collect();
             if cells.len() != COLUMNS.len() {
-                bail!("{}:{}: {} cells, expected {}", path.display(), k + 2, cells.len(), COLUMNS.len());
+                bail!(
+                    "{}:{}: {} cells, expected {}",
+                    path.display(),
+                    k + 2,
+                    cells.len(),
+                    COLUMNS.len()
+                );
             }
             let values = cells
                 .iter()
@@ -112,9 +122,14 @@ impl Metrics {
                     if c.is_empty() {
                         Ok(None)
                     } else {
-                        c.parse::<f64>()
-                            .map(Some)
-                            .map_err(|_| anyhow::anyhow!("{}:{}: column `{}`: not a number: `{c}`", path.display(), k + 2, COLUMNS[i]))
+                        c.parse::<f64>().map(Some).map_err(|_| {
+                            anyhow::anyhow!(
+                                "{}:{}: column `{}`: not a number: `{c}`",
+                                path.display(),
+                                k + 2,
+                                COLUMNS[i]
+                            )
+                        })
                     }
                 })
                 .collect::<Result<_>>()?;

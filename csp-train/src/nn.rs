@@ -216,7 +216,7 @@ mod tests {
         let x = Tensor::new(&[[[0.1f32, 0.2, 0.3]], [[0.1, 0.2, 0.3]]], &dev).unwrap();
         let y = e.forward(&x, false).unwrap().to_vec3::<f32>().unwrap();
         // Member by member with plain loops.
-        for m in 0..2 {
+        for (m, ym) in y.iter().enumerate() {
             let w0 = ps
                 .get("e.l0.w")
                 .unwrap()
@@ -256,7 +256,7 @@ mod tests {
                 .collect();
             for k in 0..2 {
                 let o = b1[0][k] + (0..4).map(|j| h[j] * w1[j][k]).sum::<f32>();
-                assert!((o - y[m][0][k]).abs() < 1e-5);
+                assert!((o - ym[0][k]).abs() < 1e-5);
             }
         }
     }

@@ -39,7 +39,12 @@ pub struct Series<'a> {
 
 fn bounds(series: &[Series]) -> Option<((f64, f64), (f64, f64))> {
     let pts = series.iter().flat_map(|s| s.points.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -57,7 +62,13 @@ fn bounds(series: &[Series]) -> Option<((f64, f64), (f64, f64))> {
 }
 
 /// Draws a line chart into a PNG file; does nothing when no series has points.
-pub fn line_chart(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: &[Series]) -> Result<()> {
+pub fn line_chart(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[Series],
+) -> Result<()> {
     register_font();
     let Some(((x0, x1), (y0, y1))) = bounds(series) else {
         return Ok(());
@@ -85,10 +96,15 @@ pub fn line_chart(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: 
         for s in series.iter().filter(|s| !s.points.is_empty()) {
             let color = s.color;
             chart
-                .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    color.stroke_width(2),
+                ))
                 .map_err(|e| err(&e))?
                 .label(s.label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -104,8 +120,11 @@ pub fn line_chart(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: 
         let mut enc = png::Encoder::new(&mut png_bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
-        wr.write_image_data(&buf).map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
+        let mut wr = enc
+            .write_header()
+            .map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
+        wr.write_image_data(&buf)
+            .map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
     }
     write_atomic(path, &png_bytes)
 }

@@ -311,7 +311,10 @@ impl Agent {
         // Pair each gradient with its parameter by identity, not by position.
         let mut by_id: std::collections::HashMap<_, Tensor> = std::collections::HashMap::new();
         for (net, grads) in [(&self.critic.q1, g1), (&self.critic.q2, g2)] {
-            let flat = grads.expect("asked for").into_iter().flat_map(|(w, b)| [w, b]);
+            let flat = grads
+                .expect("asked for")
+                .into_iter()
+                .flat_map(|(w, b)| [w, b]);
             for (var, g) in net.vars().iter().zip(flat) {
                 by_id.insert(var.as_tensor().id(), g);
             }
@@ -323,7 +326,10 @@ impl Agent {
             .map(|(_, v)| by_id.remove(&v.as_tensor().id()))
             .collect();
         if !by_id.is_empty() {
-            bail!("train step: {} critic gradients have no optimizer parameter", by_id.len());
+            bail!(
+                "train step: {} critic gradients have no optimizer parameter",
+                by_id.len()
+            );
         }
         self.opt_critic.step(&critic_grads)?;
         self.critic.soft_update(p.target_tau)?;

@@ -54,10 +54,16 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 pub fn device(name: &str) -> Result<Device> {
     match name {
         "cpu" => Ok(Device::Cpu),
-        "cuda" => Device::new_cuda(0).context("opening CUDA device 0 (built with the `cuda` feature?)"),
+        "cuda" => {
+            Device::new_cuda(0).context("opening CUDA device 0 (built with the `cuda` feature?)")
+        }
         s if s.starts_with("cuda:") => {
-            let n: usize = s[5..].parse().with_context(|| format!("device `{s}`: expected cuda:N"))?;
-            Device::new_cuda(n).with_context(|| format!("opening CUDA device {n} (built with the `cuda` feature?)"))
+            let n: usize = s[5..]
+                .parse()
+                .with_context(|| format!("device `{s}`: expected cuda:N"))?;
+            Device::new_cuda(n).with_context(|| {
+                format!("opening CUDA device {n} (built with the `cuda` feature?)")
+            })
         }
         s => bail!("unknown device `{s}`: expected cpu, cuda or cuda:N"),
     }
@@ -142,20 +148,37 @@ impl Trainer {
                 run_dir.display()
             );
         }
-        std::fs::create_dir_all(run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
-        crate::fsutil::write_atomic(&run_dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
-        Self::build(cfg, run_dir)
+        let family = csp_envs::family(&cfg.env)?;
+        Self::create_with_family(cfg, run_dir, family)
     }
 
-    fn build(cfg: TrainConfig, run_dir: &Path) -> Result<Self> {
+    /// A new run on a family that is not in the registry (tests, experiments). `cfg.env`
+    /// should name it; `resume` of such a run needs the registry, so it is not supported.
+    pub fn create_with_family(
+        cfg: TrainConfig,
+        run_dir: &Path,
+        family: Box<dyn TaskFamily>,
+    ) -> Result<Self> {
+        cfg.validate()?;
+        std::fs::create_dir_all(run_dir)
+            .with_context(|| format!("creating {}", run_dir.display()))?;
+        crate::fsutil::write_atomic(&run_dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
+        Self::build(cfg, run_dir, family)
+    }
+
+    fn build(cfg: TrainConfig, run_dir: &Path, family: Box<dyn TaskFamily>) -> Result<Self> {
         let device = device(&cfg.device)?;
-        let family = csp_envs::family(&cfg.env)?;
         let spec = family.spec();
         let tasks = task_set(&cfg, family.as_ref())?;
         let env = family.make_env()?;
         let mut rng_init = stream(cfg.seed, STREAM_INIT);
         let agent = Agent::new(&cfg, &spec, &device, &mut rng_init)?;
-        let buffers = TaskBuffers::new(tasks.train.len(), spec.obs_dim, spec.action_dim, cfg.replay_capacity);
+        let buffers = TaskBuffers::new(
+            tasks.train.len(),
+            spec.obs_dim,
+            spec.action_dim,
+            cfg.replay_capacity,
+        );
         Ok(Self {
             rng_collect: stream(cfg.seed, STREAM_COLLECT),
             rng_sample: stream(cfg.seed, STREAM_SAMPLE),
@@ -195,7 +218,8 @@ impl Trainer {
         if cfg != saved {
             crate::fsutil::write_atomic(&cfg_path, cfg.to_toml()?.as_bytes())?;
         }
-        let mut t = Self::build(cfg, run_dir)?;
+        let family = csp_envs::family(&cfg.env)?;
+        let mut t = Self::build(cfg, run_dir, family)?;
         let Some(dir) = checkpoint::latest(run_dir)? else {
             // Killed before the first checkpoint: start over, nothing was kept.
             return Ok(t);
@@ -206,10 +230,9 @@ impl Trainer {
         let (optim, replay, state) = checkpoint::read_training_state(&dir)?;
         for opt in t.agent.optimizers_mut() {
             let name = opt_name(opt);
-            let step = *state
-                .adam_steps
-                .get(&name)
-                .with_context(|| format!("{}: no step count for optimizer `{name}`", dir.display()))?;
+            let step = *state.adam_steps.get(&name).with_context(|| {
+                format!("{}: no step count for optimizer `{name}`", dir.display())
+            })?;
             opt.load_state(&optim, step, &origin)?;
         }
         let n = t.buffers.rl.len();
@@ -230,7 +253,10 @@ impl Trainer {
         let metrics_path = run_dir.join("metrics.csv");
         if metrics_path.exists() {
             let mut m = Metrics::load(&metrics_path)?;
-            m.rows.retain(|r| r.get("iteration").is_some_and(|i| (i as usize) < state.iteration));
+            m.rows.retain(|r| {
+                r.get("iteration")
+                    .is_some_and(|i| (i as usize) < state.iteration)
+            });
             t.metrics = m;
         }
         t.state = state;
@@ -262,8 +288,10 @@ impl Trainer {
             ProgressBar::hidden()
         };
         pb.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:36} {pos}/{len} steps (ETA {eta}) {msg}")
-                .expect("valid template"),
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:36} {pos}/{len} steps (ETA {eta}) {msg}",
+            )
+            .expect("valid template"),
         );
         pb.set_position(self.state.iteration as u64 * self.cfg.train_steps_per_iteration as u64);
         pb.reset_eta();
@@ -283,7 +311,12 @@ impl Trainer {
             }
         }
         pb.finish_and_clear();
-        let last = self.metrics.rows.iter().rev().find(|r| r.get("test_return").is_some());
+        let last = self
+            .metrics
+            .rows
+            .iter()
+            .rev()
+            .find(|r| r.get("test_return").is_some());
         Ok(RunSummary {
             iterations: self.state.iteration,
             env_steps: self.state.env_steps,
@@ -294,7 +327,13 @@ impl Trainer {
         })
     }
 
-    fn collect_task(&mut self, task: usize, steps: usize, source: ZSource, to_encoder: bool) -> Result<Collected> {
+    fn collect_task(
+        &mut self,
+        task: usize,
+        steps: usize,
+        source: ZSource,
+        to_encoder: bool,
+    ) -> Result<Collected> {
         if steps == 0 {
             return Ok(Collected::default());
         }
@@ -316,7 +355,12 @@ impl Trainer {
     fn iterate(&mut self, pb: &ProgressBar) -> Result<Row> {
         let it = self.state.iteration;
         let start = Instant::now();
-        let sched = schedule::at(it, self.cfg.schedule_iterations, self.cfg.temperature_target, self.cfg.l0_target_ratio);
+        let sched = schedule::at(
+            it,
+            self.cfg.schedule_iterations,
+            self.cfg.temperature_target,
+            self.cfg.l0_target_ratio,
+        );
         let n_train = self.tasks.train.len();
 
         // Data.
@@ -333,7 +377,11 @@ impl Trainer {
                 add(c, &mut collected);
             }
         }
-        let refresh = if self.cfg.single_task { 1 } else { self.cfg.tasks_per_iteration };
+        let refresh = if self.cfg.single_task {
+            1
+        } else {
+            self.cfg.tasks_per_iteration
+        };
         for _ in 0..refresh {
             let task = self.rng_sample.random_range(0..n_train);
             if self.cfg.prior_steps > 0 {
@@ -379,8 +427,11 @@ impl Trainer {
 
         // Evaluation of the deployed policy.
         let last = it + 1 == self.cfg.iterations;
-        let (train_eval, test_eval) = if it % self.cfg.eval_every == 0 || last {
-            (Some(self.evaluate_set(it, false)?), Some(self.evaluate_set(it, true)?))
+        let (train_eval, test_eval) = if it.is_multiple_of(self.cfg.eval_every) || last {
+            (
+                Some(self.evaluate_set(it, false)?),
+                Some(self.evaluate_set(it, true)?),
+            )
         } else {
             (None, None)
         };
@@ -393,10 +444,16 @@ impl Trainer {
         row.set("grad_steps", self.state.grad_steps as f64);
         row.set("wall_s", self.state.wall_s);
         if collected.steps > 0 {
-            row.set("collect_steps_per_s", collected.steps as f64 / collect_s.max(1e-9));
+            row.set(
+                "collect_steps_per_s",
+                collected.steps as f64 / collect_s.max(1e-9),
+            );
         }
         if collected.episodes > 0 {
-            row.set("explore_return", collected.return_sum / collected.episodes as f64);
+            row.set(
+                "explore_return",
+                collected.return_sum / collected.episodes as f64,
+            );
         }
         if steps > 0 {
             row.set("ms_per_grad_step", 1000.0 * train_s / steps as f64);
@@ -418,7 +475,7 @@ impl Trainer {
         self.metrics.save(&self.run_dir.join("metrics.csv"))?;
         let title = format!("{} (seed {})", self.cfg.env, self.cfg.seed);
         crate::plots::write_all(&self.run_dir, &self.metrics, &title)?;
-        if it % self.cfg.checkpoint_every == 0 || last {
+        if it.is_multiple_of(self.cfg.checkpoint_every) || last {
             self.save_checkpoint()?;
         }
         Ok(row)
@@ -429,9 +486,17 @@ impl Trainer {
         let tasks: Vec<Task> = if test {
             self.tasks.test.clone()
         } else {
-            self.tasks.train.iter().take(self.cfg.eval_train_tasks.max(1)).cloned().collect()
+            self.tasks
+                .train
+                .iter()
+                .take(self.cfg.eval_train_tasks.max(1))
+                .cloned()
+                .collect()
         };
-        let mut rng = stream(self.cfg.seed, STREAM_EVAL + 2 * iteration as u64 + test as u64);
+        let mut rng = stream(
+            self.cfg.seed,
+            STREAM_EVAL + 2 * iteration as u64 + test as u64,
+        );
         evaluate_tasks(
             &self.agent.model,
             self.family.as_ref(),
@@ -472,7 +537,9 @@ impl Trainer {
         self.state.adam_steps.clear();
         for opt in self.agent.optimizers() {
             optim.extend(opt.state()?);
-            self.state.adam_steps.insert(opt_name(opt), opt.steps_taken());
+            self.state
+                .adam_steps
+                .insert(opt_name(opt), opt.steps_taken());
         }
         let mut replay = HostTensors::default();
         for i in 0..self.buffers.rl.len() {
@@ -505,7 +572,10 @@ impl Trainer {
 }
 
 fn opt_name(opt: &crate::optim::Adam) -> String {
-    opt.params().first().map(|(n, _)| n.split('.').next().unwrap_or("").to_string()).unwrap_or_default()
+    opt.params()
+        .first()
+        .map(|(n, _)| n.split('.').next().unwrap_or("").to_string())
+        .unwrap_or_default()
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -527,7 +597,10 @@ fn check_resumable(saved: &TrainConfig, new: &TrainConfig) -> Result<()> {
     if a != b {
         let sa = toml::to_string(&a).unwrap_or_default();
         let sb = toml::to_string(&b).unwrap_or_default();
-        let diff: Vec<&str> = sb.lines().filter(|l| !sa.lines().any(|x| x == *l)).collect();
+        let diff: Vec<&str> = sb
+            .lines()
+            .filter(|l| !sa.lines().any(|x| x == *l))
+            .collect();
         bail!(
             "resume can only change iterations, eval_every, checkpoint_every, keep_checkpoints and device; \
              these differ from the run's config.toml: {}",
