@@ -1,8 +1,10 @@
 //! Project tasks, run as `cargo xtask <command>` (the alias lives in `.cargo/config.toml`).
 //!
 //! Commands:
+//! - `test`: the whole test suite, exactly what CI runs (see [`ci`]).
 //! - `mujoco`: fetch the pinned MuJoCo C library into `target/mujoco/lib` (see [`mujoco`]).
 
+mod ci;
 mod mujoco;
 
 use anyhow::{Result, bail};
@@ -13,6 +15,11 @@ const HELP: &str = "\
 cargo xtask <command>
 
 Commands:
+  test [--skip-lints]    The whole test suite, exactly what CI (.ci/run) runs: fetch MuJoCo,
+                         cargo fmt --check, clippy -D warnings, every crate's tests with all
+                         six families compiled in, rustdoc -D warnings, and the no_std builds
+                         of the runtime and the bare-metal controller (host and
+                         thumbv7em-none-eabihf). --skip-lints leaves out fmt and clippy.
   mujoco [--print-dir]   Fetch MuJoCo 3.17.0 (the C library that csp-envs' `mujoco` feature
                          links) from PyPI's pinned `mujoco` wheel with `python3 -m pip`, verify
                          its SHA-256, cache the wheel in ~/.cache/csp (or $CSP_CACHE_DIR) and
@@ -60,6 +67,20 @@ fn run() -> Result<()> {
                 println!("{}", dir.display());
             }
             Ok(())
+        }
+        Some("test") => {
+            let mut opts = ci::Options::default();
+            for a in &args[1..] {
+                match a.as_str() {
+                    "--skip-lints" => opts.skip_lints = true,
+                    "-h" | "--help" => {
+                        print!("{HELP}");
+                        return Ok(());
+                    }
+                    other => bail!("unknown option `{other}` for `cargo xtask test`\n\n{HELP}"),
+                }
+            }
+            ci::run(&repo_root(), &opts)
         }
         None | Some("help" | "-h" | "--help") => {
             print!("{HELP}");
