@@ -128,6 +128,25 @@ impl QNet {
     }
 }
 
+impl QNet {
+    /// `dL/dx` for the rows `rows` of a taped batch only (`d_out: [rows, 1]`): the actor loss
+    /// reaches each state through one of the two critics (the smaller), so each critic's
+    /// backward runs on its own rows, halving the work of a full masked backward.
+    pub fn input_grad_rows(&self, tape: &Tape, rows: &Tensor, d_out: &Tensor) -> Result<Tensor> {
+        let sub = Tape {
+            inputs: tape
+                .inputs
+                .iter()
+                .map(|x| x.index_select(rows, 0))
+                .collect::<candle_core::Result<_>>()?,
+        };
+        Ok(self
+            .backward(&sub, d_out, false, true)?
+            .1
+            .expect("asked for"))
+    }
+}
+
 /// The twin critics and their targets.
 #[derive(Clone, Debug)]
 pub struct TwinCritic {

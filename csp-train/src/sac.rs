@@ -363,13 +363,39 @@ impl Agent {
         let (qa1, ta1) = self.critic.q1.forward_taped(&xa)?;
         let (qa2, ta2) = self.critic.q2.forward_taped(&xa)?;
         let min_q = qa1.minimum(&qa2)?;
-        let pick1 = qa1.le(&qa2)?.to_dtype(DType::F32)?;
-        let pick2 = pick1.affine(-1.0, 1.0)?;
+        // dL/da of L = -mean(min(Q1, Q2)): each row through the critic that is smaller there.
+        let q1v = qa1.flatten_all()?.to_vec1::<f32>()?;
+        let q2v = qa2.flatten_all()?.to_vec1::<f32>()?;
+        let (rows1, rows2): (Vec<u32>, Vec<u32>) = {
+            let (mut r1, mut r2) = (Vec::new(), Vec::new());
+            for (i, (x, y)) in q1v.iter().zip(&q2v).enumerate() {
+                if x <= y {
+                    r1.push(i as u32)
+                } else {
+                    r2.push(i as u32)
+                }
+            }
+            (r1, r2)
+        };
         let k = -1.0 / m as f64;
-        let (_, da1) = self.critic.q1.backward(&ta1, &(pick1 * k)?, false, true)?;
-        let (_, da2) = self.critic.q2.backward(&ta2, &(pick2 * k)?, false, true)?;
+        let dev = batch.obs.device();
+        let mut d_actions = Tensor::zeros((m, a), DType::F32, dev)?;
+        for (net, tape, rows) in [
+            (&self.critic.q1, &ta1, rows1),
+            (&self.critic.q2, &ta2, rows2),
+        ] {
+            if rows.is_empty() {
+                continue;
+            }
+            let idx = Tensor::from_vec(rows.clone(), rows.len(), dev)?;
+            let d_out = Tensor::full(k as f32, (rows.len(), 1), dev)?;
+            let dx = net
+                .input_grad_rows(tape, &idx, &d_out)?
+                .narrow(1, n, a)?
+                .contiguous()?;
+            d_actions = d_actions.index_add(&idx, &dx, 0)?;
+        }
         drop((ta1, ta2));
-        let d_actions = (da1.expect("asked for") + da2.expect("asked for"))?.narrow(1, n, a)?;
         lap(timer, "actor: Q and dQ/da");
         let log_pi_mean = out.log_pi.mean_all()?;
         let sac_loss = ((&log_pi_mean * p.alpha)? - min_q.mean_all()?)?;
