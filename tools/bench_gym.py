@@ -4,10 +4,11 @@
 Run by hand:
 
     python3 -m venv /tmp/gymvenv
-    /tmp/gymvenv/bin/pip install gymnasium==1.4.0 box2d==2.3.10 pygame mujoco==3.17.0
+    /tmp/gymvenv/bin/pip install "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 box2d==2.3.10 pygame
     /tmp/gymvenv/bin/python tools/bench_gym.py                 # runs the Rust bench itself
     /tmp/gymvenv/bin/python tools/bench_gym.py --mujoco        # ... with --features mujoco
     /tmp/gymvenv/bin/python tools/bench_gym.py --rust out.txt  # or reads its saved output
+    /tmp/gymvenv/bin/python tools/bench_gym.py lunarlander-params   # some families only
 
 For each family it times Gymnasium's own environment as users call it (gym.make with its
 default wrappers, env.step on a NumPy action): CartPole-v1 (discrete: action 1 when the
@@ -22,10 +23,13 @@ Each figure is the median over rounds of about --round-ms.
 
 The Rust figures come from the bench's `env_speed <family> us_per_step <x>` lines; families
 the Rust build lacks (no --mujoco) are timed on the Gymnasium side and marked "not built".
-Run nothing else CPU-heavy meanwhile; the two sides run one after the other.
+On a shared machine the load changes from minute to minute, so by default each family is
+measured --repeat times, the Rust bench binary (built once beforehand) and Gymnasium right
+after each other, and the table gives the medians of both sides and of the per-repeat ratios.
 """
 
 import argparse
+import json
 import math
 import os
 import re
@@ -80,26 +84,39 @@ def time_gym(gym_id, kwargs, discrete, round_ms, rounds):
     return statistics.median(times)
 
 
-def rust_figures(args):
-    if args.rust:
-        with open(args.rust) as f:
-            text = f.read()
-    else:
-        cmd = ["cargo", "bench", "-p", "csp-envs", "--bench", "env_speed"]
-        if args.mujoco:
-            cmd += ["--features", "mujoco"]
-        cmd += ["--", "--rounds", str(args.rounds), "--round-ms", str(args.round_ms)]
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        print("running:", " ".join(cmd), file=sys.stderr)
-        text = subprocess.run(cmd, cwd=root, check=True, capture_output=True, text=True).stdout
+def parse_rust(text):
     found = {}
     for line in text.splitlines():
         m = re.match(r"env_speed (\S+) us_per_step ([0-9.eE+-]+)", line)
         if m:
             found[m.group(1)] = float(m.group(2))
-    if not found:
-        sys.exit("no `env_speed <family> us_per_step <x>` lines in the Rust bench output")
     return found
+
+
+def build_rust(args):
+    """Builds the Rust bench once (cargo bench --no-run); returns the path of its binary."""
+    cmd = ["cargo", "bench", "-p", "csp-envs", "--bench", "env_speed", "--no-run", "--message-format=json"]
+    if args.mujoco:
+        cmd += ["--features", "mujoco"]
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    print("building:", " ".join(cmd), file=sys.stderr)
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"building the Rust bench failed:\n{done.stderr}")
+    for line in done.stdout.splitlines():
+        msg = json.loads(line)
+        if msg.get("reason") == "compiler-artifact" and msg["target"]["name"] == "env_speed" and msg.get("executable"):
+            return msg["executable"]
+    sys.exit("cargo built no env_speed executable")
+
+
+def run_rust(args, binary, families):
+    """Runs the Rust bench binary on `families`; returns {family: us/step} for those it has."""
+    cmd = [binary, "--rounds", str(args.rounds), "--round-ms", str(args.round_ms), *families]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"the Rust bench failed:\n{done.stderr}")
+    return parse_rust(done.stdout)
 
 
 def main():
@@ -107,30 +124,51 @@ def main():
     p.add_argument("--rust", help="saved output of `cargo bench -p csp-envs --bench env_speed`")
     p.add_argument("--mujoco", action="store_true", help="build the Rust bench with --features mujoco")
     p.add_argument("--round-ms", type=float, default=300.0, help="length of one timed round")
-    p.add_argument("--rounds", type=int, default=7, help="timed rounds per family (median)")
+    p.add_argument("--rounds", type=int, default=7, help="timed rounds per measurement (median)")
+    p.add_argument("--repeat", type=int, default=3, help="Rust-then-Gymnasium measurements per family")
     p.add_argument("families", nargs="*", help=f"restrict to these ({', '.join(FAMILIES)})")
     args = p.parse_args()
     for f in args.families:
         if f not in FAMILIES:
             sys.exit(f"unknown family {f!r}; valid: {', '.join(FAMILIES)}")
-    rust = rust_figures(args)
-    print(f"{'family':26} {'gymnasium env':26} {'gym us/step':>11} {'rust us/step':>12} {'ratio':>8} {'goal':>6}")
+    saved, binary = None, None
+    if args.rust:
+        with open(args.rust) as f:
+            saved = parse_rust(f.read())
+        if not saved:
+            sys.exit(f"no `env_speed <family> us_per_step <x>` lines in {args.rust}")
+    else:
+        binary = build_rust(args)
+    rows = []
     for name, (gym_id, kwargs, discrete, goal) in FAMILIES.items():
         if args.families and name not in args.families:
             continue
-        try:
-            g = time_gym(gym_id, kwargs, discrete, args.round_ms, args.rounds)
-        except Exception as e:  # a missing optional package (box2d, mujoco)
-            print(f"{name:26} {gym_id:26} unavailable: {e}")
-            continue
-        label = f"{gym_id}" + (" continuous" if kwargs.get("continuous") else "")
-        if name in rust:
-            r = rust[name]
-            ratio = g / r
-            met = "met" if ratio >= goal else "MISSED"
-            print(f"{name:26} {label:26} {g:11.3f} {r:12.4f} {ratio:7.1f}x {goal:5.0f}x {met}")
+        label = gym_id + (" continuous" if kwargs.get("continuous") else "")
+        gs, rs = [], []
+        for _ in range(1 if saved else args.repeat):
+            r = saved.get(name) if saved else run_rust(args, binary, [name]).get(name)
+            try:
+                g = time_gym(gym_id, kwargs, discrete, args.round_ms, args.rounds)
+            except Exception as e:  # a missing optional package (box2d, mujoco)
+                gs = f"unavailable: {e}"
+                break
+            gs.append(g)
+            if r is not None:
+                rs.append(r)
+        rows.append((name, label, gs, rs, goal))
+    print(f"{'family':26} {'gymnasium env':26} {'gym us/step':>11} {'rust us/step':>12} {'ratio':>8} {'goal':>6}")
+    for name, label, gs, rs, goal in rows:
+        if isinstance(gs, str):
+            print(f"{name:26} {label:26} {gs}")
+        elif not rs:
+            print(f"{name:26} {label:26} {statistics.median(gs):11.3f} {'not built':>12}")
         else:
-            print(f"{name:26} {label:26} {g:11.3f} {'not built':>12}")
+            ratio = statistics.median(g / r for g, r in zip(gs, rs))
+            met = "met" if ratio >= goal else "MISSED"
+            print(
+                f"{name:26} {label:26} {statistics.median(gs):11.3f} {statistics.median(rs):12.4f} "
+                f"{ratio:7.1f}x {goal:5.0f}x {met}"
+            )
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 //!
 //! [`VecEnv`] owns `n` instances and row-major buffers: observations `n * obs_dim`, rewards,
 //! terminated and truncated flags `n` each. [`VecEnv::step_all`] takes `n * action_dim`
-//! actions and steps every environment once on rayon's pool (each worker takes a contiguous
-//! block of environments and writes only its own rows, so no locking). There is no automatic
+//! actions and steps every environment once on rayon's pool (in contiguous blocks of
+//! environments, four per thread; each block writes only its own rows, so no locking). There is no automatic
 //! reset: the collector decides when and with which seed an episode restarts
 //! ([`VecEnv::reset_one`]), as it also decides each episode's latent context.
 //!
@@ -113,6 +113,7 @@ impl VecEnv {
     pub fn reset_all(&mut self, seeds: &[u64]) -> Result<&[f64], EnvError> {
         self.check_len("seeds", seeds.len(), self.envs.len())?;
         let d = self.spec.obs_dim;
+        let block = self.block();
         let work = |(env, obs, &seed): (&mut Box<dyn Env>, &mut [f64], &u64)| {
             env.reset(seed, obs);
         };
@@ -121,6 +122,7 @@ impl VecEnv {
                 .par_iter_mut()
                 .zip(self.obs.par_chunks_mut(d))
                 .zip(seeds.par_iter())
+                .with_min_len(block)
                 .map(|((e, o), s)| (e, o, s))
                 .for_each(work);
         } else {
@@ -150,6 +152,7 @@ impl VecEnv {
     pub fn step_all(&mut self, actions: &[f64]) -> Result<StepBatch<'_>, EnvError> {
         let (d, a) = (self.spec.obs_dim, self.spec.action_dim);
         self.check_len("actions", actions.len(), self.envs.len() * a)?;
+        let block = self.block();
         let results = &mut self.results;
         if self.parallel {
             self.envs
@@ -157,6 +160,7 @@ impl VecEnv {
                 .zip(self.obs.par_chunks_mut(d))
                 .zip(actions.par_chunks(a))
                 .zip(results.par_iter_mut())
+                .with_min_len(block)
                 .for_each(|(((env, obs), act), r)| *r = env.step(act, obs));
         } else {
             self.envs
@@ -182,6 +186,16 @@ impl VecEnv {
             terminated: &self.terminated,
             truncated: &self.truncated,
         }
+    }
+
+    /// Environments per rayon task: four contiguous blocks per thread, so a step costs a few
+    /// hand-offs per thread rather than one per environment, and a thread that finishes its
+    /// blocks early can still take over another's.
+    fn block(&self) -> usize {
+        self.envs
+            .len()
+            .div_ceil(4 * rayon::current_num_threads())
+            .max(1)
     }
 
     fn check_len(&self, what: &'static str, got: usize, want: usize) -> Result<(), EnvError> {
