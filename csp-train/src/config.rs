@@ -320,7 +320,7 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
 fn apply_cpu_setting(c: &mut TrainConfig) {
     match c.env.as_str() {
         "cartpole-fl-ood" => {
-            c.iterations = 40;
+            c.iterations = 60;
             c.train_steps_per_iteration = 250;
             c.critic_hidden = vec![128, 128];
             c.encoder_hidden = vec![128, 128];

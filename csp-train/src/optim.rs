@@ -75,10 +75,13 @@ impl Adam {
                 ),
                 None => ((&self.m[i] * self.beta1)?, (&self.v[i] * self.beta2)?),
             };
+            // Gradients from autograd may still reference the forward graph; the moments must
+            // not, or every step's graph would stay alive through them.
+            let (m, v) = (m.detach(), v.detach());
             let denom = ((v.sqrt()? / sqrt_bc2)? + self.eps)?;
             let var = &self.params[i].1;
             let update = ((&m / &denom)? * step_size)?;
-            var.set(&(var.as_detached_tensor() - update)?)?;
+            var.set(&(var.as_detached_tensor() - update)?.detach())?;
             self.m[i] = m;
             self.v[i] = v;
         }
