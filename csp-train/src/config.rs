@@ -329,24 +329,24 @@ fn apply_cpu_setting(c: &mut TrainConfig) {
             c.schedule_iterations = 25;
         }
         "lunarlander-params" => {
-            c.iterations = 60;
+            c.iterations = 40;
             c.train_steps_per_iteration = 300;
             c.initial_steps = 2000;
             c.prior_steps = 1000;
             c.posterior_steps = 1000;
-            c.critic_hidden = vec![256, 256];
+            c.critic_hidden = vec![128, 128];
             c.encoder_hidden = vec![128, 128];
             c.batch_size = 128;
-            c.schedule_iterations = 40;
+            c.schedule_iterations = 30;
         }
         _ => {
             // MuJoCo families: 200-step horizons, 11-20 observations.
-            c.iterations = 60;
+            c.iterations = 40;
             c.train_steps_per_iteration = 300;
-            c.critic_hidden = vec![256, 256];
+            c.critic_hidden = vec![128, 128];
             c.encoder_hidden = vec![128, 128];
             c.batch_size = 128;
-            c.schedule_iterations = 40;
+            c.schedule_iterations = 30;
         }
     }
 }
