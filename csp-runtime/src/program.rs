@@ -10,7 +10,9 @@
 //! [`Program::act`] panics on slices of the wrong length, like `copy_from_slice`;
 //! [`Program::act_checked`] returns an [`EvalError`] instead, and also reports non-finite
 //! observations (which the clamps could otherwise hide: `mul(inf, 1)` is 100) and non-finite
-//! actions. The batch variants take rows of observations and actions, row-major.
+//! actions. The batch variants take rows of observations and actions, row-major, and run the
+//! tape over blocks of [`LANES`] states at once (a second register file, also allocated at
+//! compile time).
 
 use crate::error::EvalError;
 use crate::ops::{self, Real};
@@ -146,8 +148,19 @@ pub struct Program<T: Real> {
     action_dim: usize,
     tape: Vec<Instr<T>>,
     terms: Vec<(T, Reg)>,
+    /// The register file of single-state evaluation.
     regs: Vec<T>,
+    /// The register file of batch evaluation: [`LANES`] states side by side per register.
+    lanes: Vec<[T; LANES]>,
+    /// The actions of one batch block, per action dimension.
+    lane_out: Vec<[T; LANES]>,
 }
+
+/// States evaluated side by side by the batch methods. Each instruction is dispatched once per
+/// block of `LANES` states and its operator applied to all of them, which amortises the dispatch
+/// and lets the CPU overlap the independent operator calls (a single state is a chain of
+/// dependent calls, bound by their latency).
+pub const LANES: usize = 8;
 
 impl<T: Real> Program<T> {
     pub(crate) fn new(
@@ -157,12 +170,15 @@ impl<T: Real> Program<T> {
         terms: Vec<(T, Reg)>,
         regs: Vec<T>,
     ) -> Self {
+        let lanes = regs.iter().map(|&r| [r; LANES]).collect();
         Self {
             obs_dim,
             action_dim,
             tape,
             terms,
             regs,
+            lanes,
+            lane_out: alloc::vec![[T::ZERO; LANES]; action_dim],
         }
     }
 
@@ -208,19 +224,31 @@ impl<T: Real> Program<T> {
     }
 
     /// Evaluates `obs.len() / obs_dim()` states: row `r` of `obs` (`obs_dim()` values) gives
-    /// row `r` of `actions` (`action_dim()` values).
+    /// row `r` of `actions` (`action_dim()` values). The rows are evaluated in blocks of
+    /// [`LANES`]; the results equal [`Program::act`]'s row by row, bit for bit.
     ///
     /// # Panics
     /// If the slices do not hold the same number of whole rows.
     pub fn act_batch(&mut self, obs: &[T], actions: &mut [T]) {
-        let rows = actions.len() / self.action_dim;
-        assert_eq!(actions.len(), rows * self.action_dim, "action length");
-        assert_eq!(obs.len(), rows * self.obs_dim, "observation length");
-        for r in 0..rows {
-            let o = &obs[r * self.obs_dim..(r + 1) * self.obs_dim];
-            self.regs[..self.obs_dim].copy_from_slice(o);
-            let a = &mut actions[r * self.action_dim..(r + 1) * self.action_dim];
-            run(&self.tape, &self.terms, &mut self.regs, a);
+        let (n, a) = (self.obs_dim, self.action_dim);
+        let rows = actions.len() / a;
+        assert_eq!(actions.len(), rows * a, "action length");
+        assert_eq!(obs.len(), rows * n, "observation length");
+        for first in (0..rows).step_by(LANES) {
+            let k = LANES.min(rows - first);
+            for l in 0..k {
+                let row = &obs[(first + l) * n..(first + l + 1) * n];
+                for (i, &v) in row.iter().enumerate() {
+                    self.lanes[i][l] = v;
+                }
+            }
+            run_lanes(&self.tape, &self.terms, &mut self.lanes, &mut self.lane_out);
+            for l in 0..k {
+                let row = &mut actions[(first + l) * a..(first + l + 1) * a];
+                for (j, slot) in row.iter_mut().enumerate() {
+                    *slot = self.lane_out[j][l];
+                }
+            }
         }
     }
 
@@ -330,6 +358,74 @@ fn run<T: Real>(tape: &[Instr<T>], terms: &[(T, Reg)], regs: &mut [T], out: &mut
             } => {
                 let t = regs[src as usize].tanh();
                 out[action as usize] = lo + (t + T::ONE) * T::from_f64(0.5) * range;
+            }
+        }
+    }
+}
+
+/// Runs the tape once over a block of [`LANES`] states; `regs[i][l]` is register `i` of state
+/// `l`. The same operations as [`run`], lane by lane.
+fn run_lanes<T: Real>(
+    tape: &[Instr<T>],
+    terms: &[(T, Reg)],
+    regs: &mut [[T; LANES]],
+    out: &mut [[T; LANES]],
+) {
+    let lanes2 = |x: [T; LANES], y: [T; LANES], f: fn(T, T) -> T| {
+        core::array::from_fn::<T, LANES, _>(|l| f(x[l], y[l]))
+    };
+    for ins in tape {
+        match *ins {
+            Instr::Lin {
+                dst,
+                start,
+                len,
+                bias,
+            } => {
+                let mut acc = [bias; LANES];
+                for &(w, r) in &terms[start as usize..(start + len) as usize] {
+                    let x = regs[r as usize];
+                    for l in 0..LANES {
+                        acc[l] = acc[l] + w * x[l];
+                    }
+                }
+                regs[dst as usize] = acc;
+            }
+            Instr::Affine { dst, src, w, bias } => {
+                regs[dst as usize] = regs[src as usize].map(|x| bias + w * x);
+            }
+            Instr::Mul { dst, a, b } => {
+                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], ops::mul);
+            }
+            Instr::Div { dst, a, b } => {
+                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], ops::div);
+            }
+            Instr::Product { dst, a, b } => {
+                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], |x, y| x * y);
+            }
+            Instr::Quotient { dst, a, b } => {
+                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], |x, y| x / y);
+            }
+            Instr::Sin { dst, a } => regs[dst as usize] = regs[a as usize].map(T::sin),
+            Instr::Cos { dst, a } => regs[dst as usize] = regs[a as usize].map(T::cos),
+            Instr::Exp { dst, a } => regs[dst as usize] = regs[a as usize].map(ops::exp),
+            Instr::Log { dst, a } => regs[dst as usize] = regs[a as usize].map(ops::log),
+            Instr::Copy { dst, a } => regs[dst as usize] = regs[a as usize],
+            Instr::Cond { dst, a, b, c } => {
+                let (x, y, z) = (regs[a as usize], regs[b as usize], regs[c as usize]);
+                regs[dst as usize] = core::array::from_fn(|l| ops::cond(x[l], y[l], z[l]));
+            }
+            Instr::OutTanh { action, src } => {
+                out[action as usize] = regs[src as usize].map(T::tanh)
+            }
+            Instr::OutScaled {
+                action,
+                src,
+                lo,
+                range,
+            } => {
+                out[action as usize] =
+                    regs[src as usize].map(|x| lo + (x.tanh() + T::ONE) * T::from_f64(0.5) * range);
             }
         }
     }

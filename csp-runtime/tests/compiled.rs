@@ -24,7 +24,7 @@ fn policy_and_obs() -> impl Strategy<Value = (Policy, Vec<Vec<f64>>)> {
         let n = p.obs_dim();
         (
             Just(p),
-            prop::collection::vec(prop::collection::vec(common::obs_value(), n), 1..5),
+            prop::collection::vec(prop::collection::vec(common::obs_value(), n), 1..20),
         )
     })
 }

@@ -136,3 +136,45 @@ fn whitespace_comments_and_crlf_do_not_matter() {
     .unwrap();
     assert_eq!(a, b);
 }
+
+/// Trees exactly at the depth limit, of every shape the printer writes, parse back: the
+/// parser's depth bookkeeping is exact on printed text.
+#[test]
+fn trees_at_the_depth_limit_round_trip() {
+    use csp_runtime::limits::MAX_DEPTH;
+    let shapes: [fn(Expr) -> Expr; 5] = [
+        |e| Expr::Call(Op::Sin, vec![e]),
+        |e| Expr::Product(Box::new(e), Box::new(Expr::Var(1))),
+        |e| Expr::Quotient(Box::new(Expr::Var(1)), Box::new(e)),
+        |e| e.scaled(0.5),
+        |e| Expr::Linear {
+            terms: vec![(-1.0, Expr::Call(Op::Exp, vec![e])), (2.0, Expr::Var(0))],
+            bias: 1.0,
+        },
+    ];
+    for (k, shape) in shapes.iter().enumerate() {
+        let mut e = Expr::Var(0);
+        while e.depth() < MAX_DEPTH {
+            let next = shape(e.clone());
+            if next.depth() > MAX_DEPTH {
+                break;
+            }
+            e = next;
+        }
+        assert!(e.depth() >= MAX_DEPTH - 1, "shape {k}: depth {}", e.depth());
+        let p = Policy {
+            meta: csp_runtime::Metadata::unbounded(2, 1),
+            actions: vec![e.canonical()],
+        };
+        let text = p.to_text();
+        assert_eq!(Policy::parse(&text).unwrap(), p, "shape {k}");
+        // One level more is refused.
+        let deeper = Policy {
+            actions: vec![Expr::Call(Op::Cos, vec![p.actions[0].clone()])],
+            ..p.clone()
+        };
+        if deeper.actions[0].depth() > MAX_DEPTH {
+            assert!(Policy::parse(&deeper.to_text()).is_err(), "shape {k}");
+        }
+    }
+}

@@ -395,7 +395,7 @@ impl State {
             nest: 0,
             work: 0,
         };
-        let (s, expr) = parser.sum(s)?;
+        let (s, Node { e: expr, .. }) = parser.sum(s)?;
         let s = expect_char(s, ')', "`)` closing `tanh(`")?;
         expect_end(s)?;
         self.nodes += expr.node_count();
@@ -570,6 +570,23 @@ fn number(s: &str) -> PResult<'_, f64> {
 /// adversarial inputs like `(x0 + ... + x9999)*0.5*2*0.5*2...` linear-time.
 const MAX_WORK: usize = 1 << 24;
 
+/// An expression being built, with its depth: exact for what the printer writes, an upper
+/// bound when folding collapses a written node (`1*(x0)`), so computing it never needs a walk.
+struct Node {
+    e: Expr,
+    depth: usize,
+}
+
+impl Node {
+    fn leaf(e: Expr) -> Self {
+        Node { e, depth: 1 }
+    }
+
+    fn is_linear(&self) -> bool {
+        matches!(self.e, Expr::Linear { .. })
+    }
+}
+
 /// The recursive-descent expression parser of one formula.
 struct ExprParser {
     obs_dim: usize,
@@ -581,10 +598,10 @@ struct ExprParser {
 
 impl ExprParser {
     /// `EXPR = TERM { ("+" | "-") TERM }`
-    fn sum<'a>(&mut self, s: &'a str) -> PResult<'a, Expr> {
+    fn sum<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
         let start = ws(s);
         let (mut s, first) = self.term(start)?;
-        let mut sum: Option<LinearBuilder> = None;
+        let mut sum: Option<(LinearBuilder, usize)> = None;
         let mut pending = Some(first);
         loop {
             let t = ws(s);
@@ -593,31 +610,38 @@ impl ExprParser {
                 Some('-') => true,
                 _ => break,
             };
-            let builder = sum.get_or_insert_with(LinearBuilder::new);
+            let (builder, deepest) = sum.get_or_insert_with(|| (LinearBuilder::new(), 0));
             if let Some(first) = pending.take() {
-                self.charge(&first, t)?;
-                builder.add(first, false);
+                self.charge(&first.e, t)?;
+                *deepest = (*deepest).max(term_depth(&first));
+                builder.add(first.e, false);
             }
             let (rest, next) = self.term(&t[1..])?;
-            self.charge(&next, t)?;
-            builder.add(next, negative);
+            self.charge(&next.e, t)?;
+            *deepest = (*deepest).max(term_depth(&next));
+            builder.add(next.e, negative);
             s = rest;
         }
         match (sum, pending) {
-            (None, Some(e)) => Ok((s, e)),
-            (Some(b), _) => {
+            (None, Some(n)) => Ok((s, n)),
+            (Some((b, deepest)), _) => {
                 let e = b.finish();
                 check_finite_constant(&e, start)?;
                 check_finite_weights(&e, start)?;
-                check_depth(&e, start)?;
-                Ok((s, e))
+                let depth = match e {
+                    Expr::Const(_) => 1,
+                    Expr::Linear { .. } => deepest + 1,
+                    _ => deepest,
+                };
+                check_depth(depth, start)?;
+                Ok((s, Node { e, depth }))
             }
             (None, None) => expected(start, "an expression"),
         }
     }
 
     /// `TERM = UNARY { ("*" | "/") UNARY }`
-    fn term<'a>(&mut self, s: &'a str) -> PResult<'a, Expr> {
+    fn term<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
         let (mut s, mut acc) = self.unary(s)?;
         loop {
             let t = ws(s);
@@ -627,23 +651,42 @@ impl ExprParser {
                 _ => break,
             };
             let (rest, rhs) = self.unary(&t[1..])?;
-            self.charge(&acc, t)?;
-            self.charge(&rhs, t)?;
-            acc = if divide {
-                Expr::over(acc, rhs)
+            self.charge(&acc.e, t)?;
+            self.charge(&rhs.e, t)?;
+            // Which operand a constant scales, if one does: decided before the move.
+            let acc_const = matches!(acc.e, Expr::Const(_));
+            let (da, la) = (acc.depth, acc.is_linear());
+            let (db, lb) = (rhs.depth, rhs.is_linear());
+            let e = if divide {
+                Expr::over(acc.e, rhs.e)
             } else {
-                Expr::times(acc, rhs)
+                Expr::times(acc.e, rhs.e)
             };
-            check_finite_constant(&acc, t)?;
-            check_finite_weights(&acc, t)?;
-            check_depth(&acc, t)?;
+            check_finite_constant(&e, t)?;
+            check_finite_weights(&e, t)?;
+            let depth = match &e {
+                Expr::Const(_) => 1,
+                Expr::Product(..) | Expr::Quotient(..) => 1 + da.max(db),
+                r => {
+                    // A constant scaled the other operand: a linear combination keeps its
+                    // shape, anything else is wrapped in one.
+                    let (d, linear) = if acc_const { (db, lb) } else { (da, la) };
+                    if matches!(r, Expr::Linear { .. }) && !linear {
+                        d + 1
+                    } else {
+                        d
+                    }
+                }
+            };
+            check_depth(depth, t)?;
+            acc = Node { e, depth };
             s = rest;
         }
         Ok((s, acc))
     }
 
     /// `UNARY = { "-" } PRIMARY`, as a loop: an even number of signs cancels exactly.
-    fn unary<'a>(&mut self, s: &'a str) -> PResult<'a, Expr> {
+    fn unary<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
         let start = ws(s);
         let mut s = start;
         let mut negative = false;
@@ -651,32 +694,38 @@ impl ExprParser {
             negative = !negative;
             s = ws(rest);
         }
-        let (rest, e) = self.primary(s)?;
+        let (rest, n) = self.primary(s)?;
         if !negative {
-            return Ok((rest, e));
+            return Ok((rest, n));
         }
-        self.charge(&e, start)?;
-        let e = e.negated();
-        check_depth(&e, start)?;
-        Ok((rest, e))
+        self.charge(&n.e, start)?;
+        let (d, linear) = (n.depth, n.is_linear());
+        let e = n.e.negated();
+        let depth = match e {
+            Expr::Const(_) => 1,
+            Expr::Linear { .. } if !linear => d + 1,
+            _ => d,
+        };
+        check_depth(depth, start)?;
+        Ok((rest, Node { e, depth }))
     }
 
     /// `PRIMARY = NUMBER | "x" DIGITS | FUNC "(" EXPR { "," EXPR } ")" | "(" EXPR ")"`
-    fn primary<'a>(&mut self, s: &'a str) -> PResult<'a, Expr> {
+    fn primary<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
         let s = ws(s);
         let Some(first) = s.chars().next() else {
             return expected(s, "an operand (a number, `x<i>`, a call or `(`)");
         };
         if first == '(' {
             self.enter(s)?;
-            let (rest, e) = self.sum(&s[1..])?;
+            let (rest, n) = self.sum(&s[1..])?;
             let rest = expect_char(rest, ')', "`)`")?;
             self.nest -= 1;
-            return Ok((rest, e));
+            return Ok((rest, n));
         }
         if first.is_ascii_digit() || first == '.' {
             let (rest, v) = number(s)?;
-            return Ok((rest, Expr::Const(v)));
+            return Ok((rest, Node::leaf(Expr::Const(v))));
         }
         let Some((rest, word)) = ident(s) else {
             return expected(s, "an operand (a number, `x<i>`, a call or `(`)");
@@ -701,7 +750,7 @@ impl ExprParser {
                     },
                 );
             }
-            return Ok((rest, Expr::Var(index)));
+            return Ok((rest, Node::leaf(Expr::Var(index))));
         }
         if word == "tanh" || Op::from_name(word).is_some() {
             return expected(after, "`(` after the function name");
@@ -716,7 +765,7 @@ impl ExprParser {
         word: &str,
         paren: &'a str,
         args_start: &'a str,
-    ) -> PResult<'a, Expr> {
+    ) -> PResult<'a, Node> {
         if word == "tanh" {
             return fail(s, ErrorKind::MisplacedTanh);
         }
@@ -725,10 +774,12 @@ impl ExprParser {
         };
         self.enter(paren)?;
         let mut args = Vec::with_capacity(op.arity());
+        let mut deepest = 0;
         let mut rest = args_start;
         loop {
             let (after, arg) = self.sum(rest)?;
-            args.push(arg);
+            deepest = deepest.max(arg.depth);
+            args.push(arg.e);
             let after = ws(after);
             if let Some(a) = after.strip_prefix(',') {
                 rest = a;
@@ -750,9 +801,14 @@ impl ExprParser {
                 },
             );
         }
-        let e = Expr::call(op, args);
-        check_depth(&e, s)?;
-        Ok((rest, e))
+        check_depth(deepest + 1, s)?;
+        Ok((
+            rest,
+            Node {
+                e: Expr::call(op, args),
+                depth: deepest + 1,
+            },
+        ))
     }
 
     /// One level deeper into parentheses or a call.
@@ -782,8 +838,18 @@ impl ExprParser {
     }
 }
 
-fn check_depth<'a>(e: &Expr, at: &'a str) -> Result<(), Fail<'a>> {
-    if e.depth() > MAX_DEPTH {
+/// The depth a summand contributes to the sum it is added to: a linear combination is merged
+/// (its terms become the sum's), a constant goes to the bias.
+fn term_depth(n: &Node) -> usize {
+    match n.e {
+        Expr::Const(_) => 0,
+        Expr::Linear { .. } => n.depth - 1,
+        _ => n.depth,
+    }
+}
+
+fn check_depth(depth: usize, at: &str) -> Result<(), Fail<'_>> {
+    if depth > MAX_DEPTH {
         return fail(at, ErrorKind::TooDeep { limit: MAX_DEPTH });
     }
     Ok(())

@@ -21,10 +21,15 @@ pub fn number() -> impl Strategy<Value = f64> {
 
 /// Any tree over `obs_dim` variables, canonical or not, of depth at most about `depth`.
 pub fn expr(obs_dim: usize, depth: u32) -> BoxedStrategy<Expr> {
-    let leaf = prop_oneof![
-        number().prop_map(Expr::Const),
-        (0..obs_dim).prop_map(Expr::Var),
-    ];
+    let leaf = if obs_dim == 0 {
+        number().prop_map(Expr::Const).boxed()
+    } else {
+        prop_oneof![
+            number().prop_map(Expr::Const),
+            (0..obs_dim).prop_map(Expr::Var),
+        ]
+        .boxed()
+    };
     leaf.prop_recursive(depth, 160, 4, |inner| {
         prop_oneof![
             3 => (prop::collection::vec((number(), inner.clone()), 0..5), number())
@@ -93,9 +98,9 @@ pub fn metadata(obs_dim: usize, action_dim: usize) -> impl Strategy<Value = Meta
         })
 }
 
-/// A policy over 1..6 observations with 1..4 random (not necessarily canonical) formulas.
+/// A policy over 0..6 observations with 1..4 random (not necessarily canonical) formulas.
 pub fn policy() -> impl Strategy<Value = Policy> {
-    (1usize..6, 1usize..4)
+    (0usize..6, 1usize..4)
         .prop_flat_map(|(n, a)| (metadata(n, a), prop::collection::vec(expr(n, 5), a)))
         .prop_map(|(meta, actions)| Policy { meta, actions })
 }
