@@ -148,3 +148,35 @@ pub fn evaluate_tasks(
         mean_kept_paths: kept / (n * runs as f64),
     })
 }
+
+/// Mean return of a uniformly random policy (actions uniform in `[-1, 1]`), one episode per
+/// task and run: the baseline a trained policy has to beat.
+pub fn random_policy_return(
+    family: &dyn TaskFamily,
+    tasks: &[Task],
+    runs: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<f64> {
+    use rand::Rng;
+    let mut env = family.make_env()?;
+    let spec = env.spec().clone();
+    let mut obs = vec![0.0; spec.obs_dim];
+    let mut act = vec![0.0; spec.action_dim];
+    let mut total = 0.0;
+    for task in tasks {
+        env.set_task(task)?;
+        for _ in 0..runs {
+            env.reset(rng.next_u64(), &mut obs);
+            for _ in 0..spec.horizon {
+                act.iter_mut()
+                    .for_each(|a| *a = rng.random_range(-1.0..=1.0));
+                let r = env.step(&act, &mut obs);
+                total += r.reward;
+                if r.terminated || r.truncated {
+                    break;
+                }
+            }
+        }
+    }
+    Ok(total / (tasks.len().max(1) * runs.max(1)) as f64)
+}

@@ -88,6 +88,9 @@ struct EvaluateArgs {
     /// Also write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Also report a uniformly random policy on the same tasks (the baseline to beat).
+    #[arg(long)]
+    random: bool,
     #[arg(long, default_value = "cpu")]
     device: String,
 }
