@@ -31,8 +31,11 @@ fn parse(c: &mut Criterion) {
 fn eval(c: &mut Criterion) {
     for case in common::cases() {
         let mut g = c.benchmark_group(format!("eval/{}", case.name));
+        // One state per call here; the batch contender has its own group below.
         for mut contender in common::eval_contenders(&case, true) {
-            g.bench_function(contender.name, |b| b.iter(&mut contender.run));
+            if contender.states == 1 {
+                g.bench_function(contender.name, |b| b.iter(&mut contender.run));
+            }
         }
         g.finish();
     }

@@ -146,7 +146,7 @@ fn trees_at_the_depth_limit_round_trip() {
         |e| Expr::Call(Op::Sin, vec![e]),
         |e| Expr::Product(Box::new(e), Box::new(Expr::Var(1))),
         |e| Expr::Quotient(Box::new(Expr::Var(1)), Box::new(e)),
-        |e| e.scaled(0.5),
+        |e| Expr::Call(Op::Cos, vec![e]).scaled(0.5),
         |e| Expr::Linear {
             terms: vec![(-1.0, Expr::Call(Op::Exp, vec![e])), (2.0, Expr::Var(0))],
             bias: 1.0,
@@ -154,7 +154,7 @@ fn trees_at_the_depth_limit_round_trip() {
     ];
     for (k, shape) in shapes.iter().enumerate() {
         let mut e = Expr::Var(0);
-        while e.depth() < MAX_DEPTH {
+        for _ in 0..MAX_DEPTH {
             let next = shape(e.clone());
             if next.depth() > MAX_DEPTH {
                 break;

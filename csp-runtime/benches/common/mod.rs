@@ -254,6 +254,8 @@ impl Mlp {
 /// One way of computing an action vector: each call evaluates the next observation.
 pub struct Contender {
     pub name: &'static str,
+    /// States one call evaluates (times are reported per state).
+    pub states: usize,
     pub run: Box<dyn FnMut()>,
 }
 
@@ -286,16 +288,30 @@ pub fn eval_contenders(case: &Case, with_mlp: bool) -> Vec<Contender> {
     let mut prog64: Program<f64> = p.compile().unwrap();
     v.push(Contender {
         name: "csp compiled f64",
+        states: 1,
         run: cycling(case.obs.clone(), a, move |o, out| prog64.act(o, out)),
     });
     let mut prog32: Program<f32> = p.compile().unwrap();
     v.push(Contender {
         name: "csp compiled f32",
+        states: 1,
         run: cycling(rows32, a, move |o, out| prog32.act(o, out)),
+    });
+    let flat32: Vec<f32> = case.obs.concat().iter().map(|&v| v as f32).collect();
+    let mut batch32: Program<f32> = p.compile().unwrap();
+    let mut batch_out = vec![0.0f32; N_OBS * a];
+    v.push(Contender {
+        name: "csp compiled f32, batch of 64",
+        states: N_OBS,
+        run: Box::new(move || {
+            batch32.act_batch(black_box(&flat32), &mut batch_out);
+            black_box(&batch_out);
+        }),
     });
     let tree = p.clone();
     v.push(Contender {
         name: "csp tree f64",
+        states: 1,
         run: cycling(case.obs.clone(), a, move |o, out| {
             tree.act_reference(o, out)
         }),
@@ -303,17 +319,20 @@ pub fn eval_contenders(case: &Case, with_mlp: bool) -> Vec<Contender> {
     let mut fe_unsafe = Fasteval::new(p, true);
     v.push(Contender {
         name: "fasteval compiled (unsafe-vars)",
+        states: 1,
         run: cycling(case.obs.clone(), a, move |o, out| fe_unsafe.act(o, out)),
     });
     let mut fe_ns = Fasteval::new(p, false);
     v.push(Contender {
         name: "fasteval compiled (namespace)",
+        states: 1,
         run: cycling(case.obs.clone(), a, move |o, out| fe_ns.act(o, out)),
     });
     if with_mlp {
         let mut mlp = Mlp::new(p.obs_dim(), a);
         v.push(Contender {
             name: "candle MLP batch 1",
+            states: 1,
             run: cycling(case.obs.clone(), a, move |o, out| mlp.act(o, out)),
         });
     }

@@ -216,7 +216,7 @@ impl State {
                 },
             );
         }
-        let mut obs_name = format!("x{index}");
+        let mut obs_name: Option<String> = None;
         let (mut low, mut high) = (f64::NEG_INFINITY, f64::INFINITY);
         let mut s = ws(rest);
         if let Some(after_colon) = s.strip_prefix(':') {
@@ -235,7 +235,7 @@ impl State {
                         },
                     );
                 }
-                obs_name = word.into();
+                obs_name = Some(word.into());
                 s = ws(after);
             }
             if let Some(after) = keyword(s, "in") {
@@ -245,6 +245,7 @@ impl State {
             }
         }
         expect_end(s)?;
+        let obs_name = obs_name.unwrap_or_else(|| format!("x{index}"));
         if self.obs_names.contains(&obs_name) {
             return fail(
                 rest,
