@@ -59,7 +59,15 @@ impl Expr {
 
     /// Number of nodes in the tree.
     pub fn node_count(&self) -> usize {
-        1 + self.children().map(Expr::node_count).sum::<usize>()
+        // A match rather than `children()`: the parsers count every formula they read.
+        match self {
+            Expr::Const(_) | Expr::Var(_) => 1,
+            Expr::Linear { terms, .. } => {
+                1 + terms.iter().map(|(_, e)| e.node_count()).sum::<usize>()
+            }
+            Expr::Call(_, args) => 1 + args.iter().map(Expr::node_count).sum::<usize>(),
+            Expr::Product(a, b) | Expr::Quotient(a, b) => 1 + a.node_count() + b.node_count(),
+        }
     }
 
     /// Depth of the tree (a leaf has depth 1).
@@ -88,8 +96,11 @@ impl Expr {
     /// Largest variable index used, if any variable is.
     pub fn max_var(&self) -> Option<usize> {
         match self {
+            Expr::Const(_) => None,
             Expr::Var(i) => Some(*i),
-            _ => self.children().filter_map(Expr::max_var).max(),
+            Expr::Linear { terms, .. } => terms.iter().filter_map(|(_, e)| e.max_var()).max(),
+            Expr::Call(_, args) => args.iter().filter_map(Expr::max_var).max(),
+            Expr::Product(a, b) | Expr::Quotient(a, b) => a.max_var().max(b.max_var()),
         }
     }
 }

@@ -6,8 +6,12 @@
 
 use nom::Parser;
 use nom::bytes::complete::{take_while, take_while1};
-use nom::character::complete::{char, digit1, one_of};
-use nom::combinator::{all_consuming, opt, recognize};
+use nom::character::complete::digit1;
+#[cfg(test)]
+use nom::character::complete::{char, one_of};
+use nom::combinator::recognize;
+#[cfg(test)]
+use nom::combinator::{all_consuming, opt};
 
 type NomResult<'a, O> = nom::IResult<&'a str, O, nom::error::Error<&'a str>>;
 
@@ -16,7 +20,9 @@ pub(super) fn ws(s: &str) -> &str {
     s.trim_start_matches([' ', '\t'])
 }
 
-/// `DIGITS [ "." DIGITS ] [ ("e" | "E") [ "+" | "-" ] DIGITS ]`
+/// `DIGITS [ "." DIGITS ] [ ("e" | "E") [ "+" | "-" ] DIGITS ]`: the grammar's definition of a
+/// number, the oracle [`number_value`] is tested against.
+#[cfg(test)]
 fn number_grammar(s: &str) -> NomResult<'_, &str> {
     recognize((
         digit1,
@@ -46,8 +52,26 @@ pub(super) fn number_run(s: &str) -> (&str, &str) {
 }
 
 /// Whether `run` is exactly one number of the grammar.
-pub(super) fn is_number(run: &str) -> bool {
+#[cfg(test)]
+fn is_number(run: &str) -> bool {
     all_consuming(number_grammar).parse(run).is_ok()
+}
+
+/// The value of `run` if it is exactly one number of the grammar (`None` if not), on the hot
+/// path of the formula parser: Rust's `f64` parser accepts a superset of the grammar on runs
+/// (which start with a digit or `.` and hold no sign but after an exponent letter): also
+/// `.5`, `1.` and `1.e5`, refused here. Equivalent to [`is_number`] then `parse` (tested).
+pub(super) fn number_value(run: &str) -> Option<f64> {
+    let b = run.as_bytes();
+    let dot_ok = |i: usize| {
+        i > 0 && b[i - 1].is_ascii_digit() && b.get(i + 1).is_some_and(u8::is_ascii_digit)
+    };
+    if !b.first().is_some_and(u8::is_ascii_digit)
+        || b.iter().enumerate().any(|(i, &c)| c == b'.' && !dot_ok(i))
+    {
+        return None;
+    }
+    run.parse().ok()
 }
 
 /// An identifier `[A-Za-z_][A-Za-z0-9_]*`: a function, variable or statement keyword.
@@ -86,6 +110,32 @@ mod tests {
         }
         for bad in ["1.", ".5", "1e", "1.2.3", "1e+", "2x0", "1_0"] {
             assert!(!is_number(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_fast_number_check_agrees_with_the_grammar() {
+        for run in [
+            "0", "12", "0.5", "1e5", "1.5E-3", "2e+10", "1.", ".5", "1e", "1.2.3", "1e+", "2x0",
+            "1_0", "1.e5", "1..2", "0.5.", "1e5.5", "12.5e-7", "9e999", "1E", "00.10",
+        ] {
+            assert_eq!(number_value(run).is_some(), is_number(run), "{run}");
+            if is_number(run) {
+                assert_eq!(number_value(run), run.parse().ok(), "{run}");
+            }
+        }
+        // Every run of up to 5 characters over the alphabet numbers are made of.
+        let alphabet = ['0', '7', '.', 'e', 'E', '+', '-', 'x'];
+        let mut runs = alloc::vec![alloc::string::String::new()];
+        for _ in 0..5 {
+            let longer: alloc::vec::Vec<_> = runs
+                .iter()
+                .flat_map(|r| alphabet.iter().map(move |c| alloc::format!("{r}{c}")))
+                .collect();
+            for run in &longer {
+                assert_eq!(number_value(run).is_some(), is_number(run), "{run}");
+            }
+            runs = longer;
         }
     }
 

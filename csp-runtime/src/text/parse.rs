@@ -9,7 +9,7 @@
 //! Every function returns the unparsed rest of the line on success, or a [`Fail`] holding the
 //! rest of the line *where* the problem is, which [`parse_policy`] turns into a line and column.
 
-use super::lex::{ident, integer, is_number, name, number_run, ws};
+use super::lex::{ident, integer, name, number_run, number_value, ws};
 use crate::canon::LinearBuilder;
 use crate::error::{Counted, ErrorKind, ParseError};
 use crate::expr::Expr;
@@ -557,13 +557,10 @@ fn signed_number<'a>(s: &'a str, what: &'static str) -> PResult<'a, f64> {
 /// An unsigned finite number; `s` starts with a digit or `.`.
 fn number(s: &str) -> PResult<'_, f64> {
     let (run, rest) = number_run(s);
-    if !is_number(run) {
-        return fail(s, ErrorKind::InvalidNumber { text: run.into() });
-    }
-    match run.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok((rest, v)),
-        Ok(_) => fail(s, ErrorKind::NotFinite { what: "the number" }),
-        Err(_) => fail(s, ErrorKind::InvalidNumber { text: run.into() }),
+    match number_value(run) {
+        Some(v) if v.is_finite() => Ok((rest, v)),
+        Some(_) => fail(s, ErrorKind::NotFinite { what: "the number" }),
+        None => fail(s, ErrorKind::InvalidNumber { text: run.into() }),
     }
 }
 
