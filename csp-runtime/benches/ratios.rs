@@ -183,7 +183,7 @@ fn main() {
             fe / c64,
             human(tree),
             human(parse),
-            mlp / c64
+            mlp
         );
     }
 }

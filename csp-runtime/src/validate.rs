@@ -216,8 +216,14 @@ impl Policy {
                     format!("actions[{i}]"),
                 );
             }
-            let mut path = format!("actions[{i}]");
-            check_expr(e, n, &mut path)?;
+            check_expr(
+                e,
+                n,
+                &NodePath {
+                    parent: None,
+                    index: i,
+                },
+            )?;
             // The text format folds constants (`1e300*1e300`, `0/0`): the folded values must be
             // finite too, so that every valid policy can be written as text.
             if e.canonical_checked().is_none() {
@@ -225,7 +231,7 @@ impl Policy {
                     ErrorKind::NotFinite {
                         what: "a constant folded by the canonical form",
                     },
-                    path,
+                    format!("actions[{i}]"),
                 );
             }
         }
@@ -233,14 +239,44 @@ impl Policy {
     }
 }
 
-/// Recursive checks of one (depth-checked) tree; `path` is its JSON path, extended in place.
-fn check_expr(e: &Expr, obs_dim: usize, path: &mut String) -> Result<(), PolicyError> {
-    let child = |path: &mut String, suffix: core::fmt::Arguments<'_>, e: &Expr| {
-        let len = path.len();
-        let _ = core::fmt::Write::write_fmt(path, suffix);
-        let r = check_expr(e, obs_dim, path);
-        path.truncate(len);
-        r
+/// Where a node is: `actions[i]` then `.args[k]` per level, kept on the stack and rendered only
+/// for an error (validation runs on every parse and compile).
+struct NodePath<'a> {
+    parent: Option<&'a NodePath<'a>>,
+    index: usize,
+}
+
+impl NodePath<'_> {
+    fn render(&self, suffix: core::fmt::Arguments<'_>) -> String {
+        fn write(p: &NodePath<'_>, out: &mut String) {
+            match p.parent {
+                None => {
+                    let _ = core::fmt::Write::write_fmt(out, format_args!("actions[{}]", p.index));
+                }
+                Some(parent) => {
+                    write(parent, out);
+                    let _ = core::fmt::Write::write_fmt(out, format_args!(".args[{}]", p.index));
+                }
+            }
+        }
+        let mut out = String::new();
+        write(self, &mut out);
+        let _ = core::fmt::Write::write_fmt(&mut out, suffix);
+        out
+    }
+}
+
+/// Recursive checks of one (depth-checked) tree at `path`.
+fn check_expr(e: &Expr, obs_dim: usize, path: &NodePath<'_>) -> Result<(), PolicyError> {
+    let child = |index: usize, e: &Expr| {
+        check_expr(
+            e,
+            obs_dim,
+            &NodePath {
+                parent: Some(path),
+                index,
+            },
+        )
     };
     match e {
         Expr::Const(c) => {
@@ -249,7 +285,7 @@ fn check_expr(e: &Expr, obs_dim: usize, path: &mut String) -> Result<(), PolicyE
                     ErrorKind::NotFinite {
                         what: "the constant",
                     },
-                    path.clone(),
+                    path.render(format_args!("")),
                 );
             }
         }
@@ -257,7 +293,7 @@ fn check_expr(e: &Expr, obs_dim: usize, path: &mut String) -> Result<(), PolicyE
             if *i >= obs_dim {
                 return err(
                     ErrorKind::VariableOutOfRange { index: *i, obs_dim },
-                    format!("{path}.var"),
+                    path.render(format_args!(".var")),
                 );
             }
         }
@@ -265,17 +301,17 @@ fn check_expr(e: &Expr, obs_dim: usize, path: &mut String) -> Result<(), PolicyE
             if !bias.is_finite() {
                 return err(
                     ErrorKind::NotFinite { what: "the bias" },
-                    format!("{path}.bias"),
+                    path.render(format_args!(".bias")),
                 );
             }
             for (k, (w, t)) in terms.iter().enumerate() {
                 if !w.is_finite() {
                     return err(
                         ErrorKind::NotFinite { what: "the weight" },
-                        format!("{path}.weights[{k}]"),
+                        path.render(format_args!(".weights[{k}]")),
                     );
                 }
-                child(path, format_args!(".args[{k}]"), t)?;
+                child(k, t)?;
             }
         }
         Expr::Call(op, args) => {
@@ -286,16 +322,16 @@ fn check_expr(e: &Expr, obs_dim: usize, path: &mut String) -> Result<(), PolicyE
                         expected: op.arity(),
                         found: args.len(),
                     },
-                    format!("{path}.args"),
+                    path.render(format_args!(".args")),
                 );
             }
             for (k, a) in args.iter().enumerate() {
-                child(path, format_args!(".args[{k}]"), a)?;
+                child(k, a)?;
             }
         }
         Expr::Product(a, b) | Expr::Quotient(a, b) => {
-            child(path, format_args!(".args[0]"), a)?;
-            child(path, format_args!(".args[1]"), b)?;
+            child(0, a)?;
+            child(1, b)?;
         }
     }
     Ok(())
