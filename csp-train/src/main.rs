@@ -247,6 +247,12 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
             "  {name} mean return: {:.2} (kept paths {:.1})",
             s.mean_return, s.mean_kept_paths
         );
+        if a.random {
+            let r =
+                csp_train::evaluate::random_policy_return(family.as_ref(), tasks, runs, &mut rng)?;
+            println!("  {name} random policy mean return: {r:.2}");
+            json.insert(format!("{name}_random"), r.into());
+        }
         json.insert(
             name.into(),
             serde_json::json!({"mean_return": s.mean_return, "per_task": s.per_task, "mean_kept_paths": s.mean_kept_paths}),
