@@ -190,8 +190,14 @@ fn child() -> Result<()> {
     for (name, cfg, obs, act, torch) in cases {
         let (ms, prof) = bench_steps(cfg, obs, act, steps)?;
         let reference = match (torch, threads.as_str()) {
-            (Some((one, _)), "1") => format!("  (PyTorch reference {one:.0} ms; reference / ours = {:.2})", one / ms),
-            (Some((_, two)), "2") => format!("  (PyTorch reference {two:.0} ms; reference / ours = {:.2})", two / ms),
+            (Some((one, _)), "1") => format!(
+                "  (PyTorch reference {one:.0} ms; reference / ours = {:.2})",
+                one / ms
+            ),
+            (Some((_, two)), "2") => format!(
+                "  (PyTorch reference {two:.0} ms; reference / ours = {:.2})",
+                two / ms
+            ),
             _ => String::new(),
         };
         println!(
