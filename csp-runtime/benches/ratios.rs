@@ -154,36 +154,39 @@ fn main() {
                 medians[k] / base
             );
         }
-        let by = |name: &str| {
+        let by = |name: &str, of: &[f64]| {
             contenders
                 .iter()
                 .position(|c| c.name == name)
-                .map(|k| medians[k])
+                .map(|k| of[k])
                 .unwrap_or(f64::NAN)
         };
+        let c64 = by("csp compiled f64", &medians);
         summary.push((
             case.name,
-            by("csp compiled f64"),
-            by("csp compiled f32"),
-            by("fasteval compiled (unsafe-vars)"),
-            by("csp tree f64"),
-            by("csp parse text"),
-            by("candle MLP batch 1"),
+            c64,
+            by("csp compiled f32", &medians),
+            by("fasteval compiled (unsafe-vars)", &medians) / c64,
+            by("csp tree f64", &medians),
+            by("csp parse text", &medians),
+            by("candle MLP batch 1", &medians) / c64,
+            // The MLP may run on several threads (RAYON_NUM_THREADS): wall time too.
+            by("candle MLP batch 1", &wall) / by("csp compiled f64", &wall),
         ));
     }
+    println!("\nSummary (CPU-time medians; the last column wall-time medians):\n");
     println!(
-        "\n| policy | compiled f64 | compiled f32 | fasteval (unsafe-vars) / compiled f64 | tree f64 | parse text | MLP / compiled f64 |"
+        "| policy | compiled f64 | compiled f32 | fasteval (unsafe-vars) / compiled f64 | tree f64 \
+         | parse text | MLP / compiled f64 | MLP / compiled f64, wall |"
     );
-    println!("|---|---|---|---|---|---|---|");
-    for (name, c64, c32, fe, tree, parse, mlp) in summary {
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, c64, c32, fe, tree, parse, mlp, mlp_wall) in summary {
         println!(
-            "| {name} | {} | {} | {:.1}x | {} | {} | {:.0}x |",
+            "| {name} | {} | {} | {fe:.1}x | {} | {} | {mlp:.0}x | {mlp_wall:.0}x |",
             human(c64),
             human(c32),
-            fe / c64,
             human(tree),
             human(parse),
-            mlp
         );
     }
 }

@@ -32,11 +32,13 @@ unsafe impl GlobalAlloc for Bump {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         let base = self.arena.get() as usize;
         let mut start = 0;
-        let claimed = self.next.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |next| {
-            start = (base + next).next_multiple_of(layout.align()) - base;
-            let end = start.checked_add(layout.size())?;
-            (end <= ARENA).then_some(end)
-        });
+        let claimed = self
+            .next
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |next| {
+                start = (base + next).next_multiple_of(layout.align()) - base;
+                let end = start.checked_add(layout.size())?;
+                (end <= ARENA).then_some(end)
+            });
         match claimed {
             Ok(_) => self.arena.get().cast::<u8>().wrapping_add(start),
             Err(_) => core::ptr::null_mut(),

@@ -133,6 +133,15 @@ pub fn write_expr(out: &mut String, e: &Expr) {
     }
 }
 
+impl core::fmt::Display for Expr {
+    /// The text form of the expression (as on the right of `aI = tanh(...)`).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let mut s = String::new();
+        write_expr(&mut s, self);
+        f.write_str(&s)
+    }
+}
+
 /// Writes `e`, in parentheses if it binds more loosely than `min`.
 fn write_at(out: &mut String, e: &Expr, min: Precedence) {
     if precedence(e) < min {
@@ -264,5 +273,6 @@ mod tests {
             vec![Expr::Var(0), Expr::Const(-1.5), Expr::Const(2.0)],
         );
         assert_eq!(text(&cond), "cond(x0, -1.5, 2)");
+        assert_eq!(alloc::format!("{cond}"), "cond(x0, -1.5, 2)");
     }
 }
