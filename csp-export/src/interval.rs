@@ -98,7 +98,7 @@ fn corners(a: Interval, b: Interval, f: impl Fn(f64, f64) -> f64) -> Interval {
     Interval::new(lo, hi)
 }
 
-/// `i` widened outwards by [`SLACK`] relative (and a tiny absolute amount), to cover rounding.
+/// `i` widened outwards by `SLACK` relative (and a tiny absolute amount), to cover rounding.
 pub fn widen(i: Interval) -> Interval {
     // Infinite endpoints stay as they are (inf - inf would be NaN).
     let pad = |v: f64| {
