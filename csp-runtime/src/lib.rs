@@ -29,7 +29,6 @@ pub mod error;
 pub mod expr;
 pub mod json;
 pub mod limits;
-pub mod math;
 pub mod ops;
 pub mod policy;
 mod program;
