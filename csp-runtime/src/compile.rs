@@ -1,128 +1,164 @@
 //! From expression trees to a flat register program ([`Program`]).
 //!
-//! The compiler walks each formula once (recursion is fine here: [`Policy::compile`] validates
-//! the depth first) and emits one instruction per operator node into a single tape for all
-//! actions, so evaluation is one loop without recursion. What it does on the way:
+//! Compilation is three passes over all formulas of a policy at once:
 //!
-//! - **Constant folding.** A sub-tree without variables is evaluated once, in the program's
-//!   float type, with the tree evaluator itself; so the folded value is bit-for-bit what
-//!   [`Expr::eval`] computes at run time. Constant leading terms of a linear combination fold
-//!   into its bias (in the same order the tree evaluator adds them).
-//! - **No copies for leaves.** Observations live in the first registers and constants in the next
-//!   ones (written once, at compile time), so `x3` or `0.5` as an operand costs nothing; `1*e + 0`
-//!   is the register of `e`.
-//! - **Register reuse.** Temporaries are freed as soon as their one reader has been emitted; the
-//!   register file is `obs_dim + constants + (most temporaries alive at once)` values.
+//! 1. **Lowering** (recursive; [`Policy::compile`] validates the depth first) turns each tree
+//!    into a list of value-producing nodes, one per operator, with these rewrites:
+//!    - *Constant folding.* A sub-tree without variables is evaluated once, in the program's
+//!      float type, with the tree evaluator itself, so the folded value is bit for bit what
+//!      [`Expr::eval`] computes at run time. Leading constant terms of a linear combination fold
+//!      into its bias (in the order the tree evaluator adds them).
+//!    - *Leaves cost nothing.* Observations live in the first registers and constants in the
+//!      next ones (written once, at compile time), so `x3` or `0.5` as an operand costs no
+//!      instruction; `1*e + 0` is the register of `e` and `id(e)` is `e`.
+//!    - *Fusion.* A linear combination read by a one-argument operator or by an output is
+//!      computed by that instruction ([`Instr::ApplyLin`], [`Instr::OutAffine`], ...): one
+//!      dispatch and one register round trip less per operator.
+//! 2. **Scheduling.** Nodes are ordered by level (leaves are level 0, a node is one above its
+//!    deepest operand), stably, across all actions. A single state is otherwise a few chains of
+//!    dependent transcendental calls, evaluated one after the other; side by side on the tape,
+//!    the independent calls of all formulas overlap in the CPU's out-of-order window.
+//! 3. **Register allocation** over the schedule: a temporary is freed at its one reader (the
+//!    trees have no shared sub-expressions), so the register file is `obs_dim + constants +
+//!    (most temporaries alive at once)` values.
 //!
 //! Every instruction performs exactly the floating-point operations of the tree evaluator, in
 //! the same order, so the program's actions equal [`Policy::act_reference`]'s bit for bit (up to
-//! the sign of a zero); `tests/compiled.rs` checks this on random trees and inputs.
+//! the sign of a zero, from `1*e + 0 = e`); `tests/compiled.rs` checks this on random trees and
+//! inputs.
 
 use crate::error::PolicyError;
 use crate::expr::Expr;
 use crate::ops::{Op, Real};
 use crate::policy::Policy;
-use crate::program::{Instr, Program, Reg};
+use crate::program::{Instr, OutMap, Program, Reg, Unary};
 use alloc::vec::Vec;
 
-/// Operand tags while compiling, resolved to absolute registers at the end (the number of
-/// constants is only known then).
-const TEMP: Reg = 1 << 31;
-const CONST: Reg = 1 << 30;
-const INDEX: Reg = CONST - 1;
-
-/// A compiled operand: a known constant (not yet given a register) or a tagged register.
-#[derive(Clone, Copy)]
+/// A value while compiling: a known constant, an observation, or a node's result.
+#[derive(Clone, Copy, Debug)]
 enum Val<T> {
     Known(T),
-    Reg(Reg),
+    Obs(Reg),
+    Node(usize),
 }
 
-struct Compiler<T: Real> {
-    consts: Vec<T>,
-    tape: Vec<Instr<T>>,
-    terms: Vec<(T, Reg)>,
-    free: Vec<Reg>,
-    temps: Reg,
+/// A linear combination `bias + sum w_k v_k`, as an operator reads it.
+#[derive(Clone, Debug)]
+enum Input<T> {
+    /// A plain value (no arithmetic).
+    Val(Val<T>),
+    /// One term.
+    Affine { src: Val<T>, w: T, bias: T },
+    /// Several terms (or none: a sum of constants after the bias).
+    Lin { terms: Vec<(T, Val<T>)>, bias: T },
 }
 
-impl<T: Real> Compiler<T> {
-    fn temp(&mut self) -> Reg {
-        self.free.pop().unwrap_or_else(|| {
-            self.temps += 1;
-            TEMP | (self.temps - 1)
-        })
-    }
+/// What a node computes.
+#[derive(Clone, Debug)]
+enum Kind<T> {
+    /// A linear combination read by a two- or three-argument operator (not fused).
+    Linear(Input<T>),
+    Apply(Unary, Input<T>),
+    Mul(Val<T>, Val<T>),
+    Div(Val<T>, Val<T>),
+    Product(Val<T>, Val<T>),
+    Quotient(Val<T>, Val<T>),
+    Cond(Val<T>, Val<T>, Val<T>),
+    Out(u32, Input<T>),
+}
 
-    fn release(&mut self, v: Reg) {
-        if v & TEMP != 0 {
-            self.free.push(v);
+impl<T: Copy> Input<T> {
+    fn for_each(&self, mut f: impl FnMut(Val<T>)) {
+        match self {
+            Input::Val(v) | Input::Affine { src: v, .. } => f(*v),
+            Input::Lin { terms, .. } => terms.iter().for_each(|t| f(t.1)),
         }
     }
+}
 
-    /// A register holding `v`: a constant gets one of its own.
-    fn reg(&mut self, v: Val<T>) -> Reg {
-        match v {
-            Val::Reg(r) => r,
-            Val::Known(c) => {
-                self.consts.push(c);
-                CONST | (self.consts.len() as Reg - 1)
+impl<T: Copy> Kind<T> {
+    /// Calls `f` on every operand.
+    fn for_each(&self, mut f: impl FnMut(Val<T>)) {
+        match self {
+            Kind::Linear(i) | Kind::Apply(_, i) | Kind::Out(_, i) => i.for_each(f),
+            Kind::Mul(a, b) | Kind::Div(a, b) | Kind::Product(a, b) | Kind::Quotient(a, b) => {
+                f(*a);
+                f(*b);
+            }
+            Kind::Cond(a, b, c) => {
+                f(*a);
+                f(*b);
+                f(*c);
             }
         }
     }
+}
 
-    fn node(&mut self, e: &Expr) -> Val<T> {
+/// Pass 1: the nodes of all formulas, operands before their readers.
+struct Lowering<T> {
+    nodes: Vec<Kind<T>>,
+}
+
+impl<T: Real> Lowering<T> {
+    fn push(&mut self, k: Kind<T>) -> Val<T> {
+        self.nodes.push(k);
+        Val::Node(self.nodes.len() - 1)
+    }
+
+    fn value(&mut self, e: &Expr) -> Val<T> {
         if e.max_var().is_none() {
             return Val::Known(e.eval::<T>(&[]));
         }
         match e {
             Expr::Const(c) => Val::Known(T::from_f64(*c)),
-            Expr::Var(i) => Val::Reg(*i as Reg),
-            Expr::Linear { terms, bias } => self.linear(terms, *bias),
+            Expr::Var(i) => Val::Obs(*i as Reg),
+            Expr::Linear { .. } => match self.input(e) {
+                Input::Val(v) => v,
+                i => self.push(Kind::Linear(i)),
+            },
+            Expr::Call(Op::Id, args) => self.value(&args[0]),
             Expr::Call(op, args) => {
-                let mut regs = [0 as Reg; 3];
-                for (slot, a) in regs.iter_mut().zip(args) {
-                    let v = self.node(a);
-                    *slot = self.reg(v);
+                let unary = match op {
+                    Op::Sin => Some(Unary::Sin),
+                    Op::Cos => Some(Unary::Cos),
+                    Op::Exp => Some(Unary::Exp),
+                    Op::Log => Some(Unary::Log),
+                    _ => None,
+                };
+                if let Some(u) = unary {
+                    let i = self.input(&args[0]);
+                    return self.push(Kind::Apply(u, i));
                 }
-                for &r in &regs[..args.len()] {
-                    self.release(r);
-                }
-                let dst = self.temp();
-                let [a, b, c] = regs;
-                self.tape.push(match op {
-                    Op::Mul => Instr::Mul { dst, a, b },
-                    Op::Div => Instr::Div { dst, a, b },
-                    Op::Sin => Instr::Sin { dst, a },
-                    Op::Cos => Instr::Cos { dst, a },
-                    Op::Exp => Instr::Exp { dst, a },
-                    Op::Log => Instr::Log { dst, a },
-                    Op::Cond => Instr::Cond { dst, a, b, c },
-                    Op::Id => Instr::Copy { dst, a },
-                });
-                Val::Reg(dst)
+                let a = self.value(&args[0]);
+                let b = self.value(&args[1]);
+                let k = match op {
+                    Op::Mul => Kind::Mul(a, b),
+                    Op::Div => Kind::Div(a, b),
+                    _ => Kind::Cond(a, b, self.value(&args[2])),
+                };
+                self.push(k)
             }
-            Expr::Product(x, y) | Expr::Quotient(x, y) => {
-                let vx = self.node(x);
-                let a = self.reg(vx);
-                let vy = self.node(y);
-                let b = self.reg(vy);
-                self.release(a);
-                self.release(b);
-                let dst = self.temp();
-                self.tape.push(if matches!(e, Expr::Product(..)) {
-                    Instr::Product { dst, a, b }
-                } else {
-                    Instr::Quotient { dst, a, b }
-                });
-                Val::Reg(dst)
+            Expr::Product(x, y) => {
+                let (a, b) = (self.value(x), self.value(y));
+                self.push(Kind::Product(a, b))
+            }
+            Expr::Quotient(x, y) => {
+                let (a, b) = (self.value(x), self.value(y));
+                self.push(Kind::Quotient(a, b))
             }
         }
     }
 
-    fn linear(&mut self, terms: &[(f64, Expr)], bias: f64) -> Val<T> {
+    /// `e` as an operator's argument: its linear combination, if it is one, to be fused.
+    fn input(&mut self, e: &Expr) -> Input<T> {
+        let Expr::Linear { terms, bias } = e else {
+            return Input::Val(self.value(e));
+        };
+        if e.max_var().is_none() {
+            return Input::Val(self.value(e));
+        }
         // Leading constant terms fold into the bias, in the tree evaluator's order.
-        let mut acc = T::from_f64(bias);
+        let mut acc = T::from_f64(*bias);
         let mut k = 0;
         while k < terms.len() && terms[k].1.max_var().is_none() {
             acc = acc + T::from_f64(terms[k].0) * terms[k].1.eval::<T>(&[]);
@@ -131,40 +167,182 @@ impl<T: Real> Compiler<T> {
         let rest = &terms[k..];
         if let [(w, e)] = rest
             && *w == 1.0
-            && bias == 0.0
+            && *bias == 0.0
             && k == 0
         {
             // `0 + 1*e` is `e` (up to the sign of a zero).
-            return self.node(e);
+            return Input::Val(self.value(e));
         }
-        // Sub-expressions append their own terms while compiling, so collect ours apart.
-        let mut ours = Vec::with_capacity(rest.len());
-        for (w, e) in rest {
-            let v = self.node(e);
-            let r = self.reg(v);
-            ours.push((T::from_f64(*w), r));
-        }
-        for &(_, r) in &ours {
-            self.release(r);
-        }
-        let dst = self.temp();
-        if let [(w, src)] = ours[..] {
-            self.tape.push(Instr::Affine {
-                dst,
-                src,
-                w,
+        let vals: Vec<(T, Val<T>)> = rest
+            .iter()
+            .map(|(w, e)| (T::from_f64(*w), self.value(e)))
+            .collect();
+        match vals[..] {
+            [(w, src)] => Input::Affine { src, w, bias: acc },
+            _ => Input::Lin {
+                terms: vals,
                 bias: acc,
-            });
-        } else {
-            self.tape.push(Instr::Lin {
-                dst,
-                start: self.terms.len() as u32,
-                len: ours.len() as u32,
-                bias: acc,
-            });
-            self.terms.extend(ours);
+            },
         }
-        Val::Reg(dst)
+    }
+}
+
+/// Pass 2: node indices ordered by level, stably.
+fn schedule<T: Copy>(nodes: &[Kind<T>]) -> Vec<usize> {
+    let mut level = Vec::with_capacity(nodes.len());
+    for k in nodes {
+        let mut l = 0u32;
+        k.for_each(|v| {
+            if let Val::Node(j) = v {
+                l = l.max(level[j]);
+            }
+        });
+        level.push(l + 1);
+    }
+    let mut order: Vec<usize> = (0..nodes.len()).collect();
+    order.sort_by_key(|&i| level[i]);
+    order
+}
+
+/// An operator's argument in registers.
+enum In<T> {
+    Reg(Reg),
+    Affine(Reg, T, T),
+    Lin(u32, u32, T),
+}
+
+/// Pass 3 and emission: registers for constants and temporaries, and the tape.
+struct Emitter<T> {
+    consts: Vec<T>,
+    /// The register of each node's result (tagged, see [`TEMP`]).
+    node_reg: Vec<Reg>,
+    free: Vec<Reg>,
+    temps: Reg,
+    terms: Vec<(T, Reg)>,
+    tape: Vec<Instr<T>>,
+}
+
+/// Tags of registers while emitting, resolved at the end (when the number of constants is
+/// known): temporaries and constants; observations are untagged.
+const TEMP: Reg = 1 << 31;
+const CONST: Reg = 1 << 30;
+const INDEX: Reg = CONST - 1;
+
+impl<T: Real> Emitter<T> {
+    fn reg(&mut self, v: Val<T>) -> Reg {
+        match v {
+            Val::Obs(i) => i,
+            Val::Node(j) => self.node_reg[j],
+            Val::Known(c) => {
+                self.consts.push(c);
+                CONST | (self.consts.len() as Reg - 1)
+            }
+        }
+    }
+
+    fn input(&mut self, i: &Input<T>) -> In<T> {
+        match i {
+            Input::Val(v) => In::Reg(self.reg(*v)),
+            Input::Affine { src, w, bias } => In::Affine(self.reg(*src), *w, *bias),
+            Input::Lin { terms, bias } => {
+                let start = self.terms.len() as u32;
+                for &(w, v) in terms {
+                    let r = self.reg(v);
+                    self.terms.push((w, r));
+                }
+                In::Lin(start, terms.len() as u32, *bias)
+            }
+        }
+    }
+
+    /// The destination of `node`: operands are read before the destination is written, so it
+    /// may reuse an operand's register, which are freed first.
+    fn dst(&mut self, node: usize, kind: &Kind<T>) -> Reg {
+        kind.for_each(|v| {
+            if let Val::Node(j) = v {
+                self.free.push(self.node_reg[j]);
+            }
+        });
+        let d = self.free.pop().unwrap_or_else(|| {
+            self.temps += 1;
+            TEMP | (self.temps - 1)
+        });
+        self.node_reg[node] = d;
+        d
+    }
+
+    fn emit(&mut self, node: usize, kind: &Kind<T>) {
+        let ins = match kind {
+            Kind::Out(action, input) => {
+                let action = *action;
+                match self.input(input) {
+                    In::Reg(src) => Instr::Out { action, src },
+                    In::Affine(src, w, bias) => Instr::OutAffine {
+                        action,
+                        src,
+                        w,
+                        bias,
+                    },
+                    In::Lin(start, len, bias) => Instr::OutLin {
+                        action,
+                        start,
+                        len,
+                        bias,
+                    },
+                }
+            }
+            Kind::Linear(input) => {
+                let input = self.input(input);
+                let dst = self.dst(node, kind);
+                match input {
+                    In::Affine(src, w, bias) => Instr::Affine { dst, src, w, bias },
+                    In::Lin(start, len, bias) => Instr::Lin {
+                        dst,
+                        start,
+                        len,
+                        bias,
+                    },
+                    In::Reg(_) => unreachable!("a plain value is not a node"),
+                }
+            }
+            Kind::Apply(op, input) => {
+                let (op, input) = (*op, self.input(input));
+                let dst = self.dst(node, kind);
+                match input {
+                    In::Reg(src) => Instr::Apply { op, dst, src },
+                    In::Affine(src, w, bias) => Instr::ApplyAffine {
+                        op,
+                        dst,
+                        src,
+                        w,
+                        bias,
+                    },
+                    In::Lin(start, len, bias) => Instr::ApplyLin {
+                        op,
+                        dst,
+                        start,
+                        len,
+                        bias,
+                    },
+                }
+            }
+            Kind::Mul(a, b) | Kind::Div(a, b) | Kind::Product(a, b) | Kind::Quotient(a, b) => {
+                let (a, b) = (self.reg(*a), self.reg(*b));
+                let dst = self.dst(node, kind);
+                match kind {
+                    Kind::Mul(..) => Instr::Mul { dst, a, b },
+                    Kind::Div(..) => Instr::Div { dst, a, b },
+                    Kind::Product(..) => Instr::Product { dst, a, b },
+                    _ => Instr::Quotient { dst, a, b },
+                }
+            }
+            Kind::Cond(a, b, c) => {
+                let (a, b, c) = (self.reg(*a), self.reg(*b), self.reg(*c));
+                let dst = self.dst(node, kind);
+                Instr::Cond { dst, a, b, c }
+            }
+        };
+        self.tape.push(ins);
     }
 }
 
@@ -174,33 +352,24 @@ impl Policy {
     pub fn compile<T: Real>(&self) -> Result<Program<T>, PolicyError> {
         self.validate()?;
         let obs_dim = self.obs_dim();
-        let mut c = Compiler::<T> {
+        let mut low = Lowering::<T> { nodes: Vec::new() };
+        for (i, e) in self.actions.iter().enumerate() {
+            let input = low.input(e);
+            low.nodes.push(Kind::Out(i as u32, input));
+        }
+        let mut em = Emitter::<T> {
             consts: Vec::new(),
-            tape: Vec::new(),
-            terms: Vec::new(),
+            node_reg: alloc::vec![0; low.nodes.len()],
             free: Vec::new(),
             temps: 0,
+            terms: Vec::new(),
+            tape: Vec::with_capacity(low.nodes.len()),
         };
-        for (i, e) in self.actions.iter().enumerate() {
-            let v = c.node(e);
-            let src = c.reg(v);
-            c.release(src);
-            let (low, high) = (self.meta.action_low[i], self.meta.action_high[i]);
-            let action = i as u32;
-            c.tape.push(if low == -1.0 && high == 1.0 {
-                Instr::OutTanh { action, src }
-            } else {
-                let lo = T::from_f64(low);
-                Instr::OutScaled {
-                    action,
-                    src,
-                    lo,
-                    range: T::from_f64(high) - lo,
-                }
-            });
+        for j in schedule(&low.nodes) {
+            em.emit(j, &low.nodes[j]);
         }
-        // Resolve tagged operands: observations, then constants, then temporaries.
-        let n_consts = c.consts.len() as Reg;
+        // Resolve tagged registers: observations, then constants, then temporaries.
+        let n_consts = em.consts.len() as Reg;
         let resolve = |r: Reg| -> Reg {
             if r & TEMP != 0 {
                 obs_dim as Reg + n_consts + (r & !TEMP)
@@ -210,21 +379,28 @@ impl Policy {
                 r
             }
         };
-        for ins in &mut c.tape {
+        for ins in &mut em.tape {
             ins.map_registers(resolve);
         }
-        for t in &mut c.terms {
+        for t in &mut em.terms {
             t.1 = resolve(t.1);
         }
-        let n_regs = obs_dim + c.consts.len() + c.temps as usize;
-        let mut regs = alloc::vec![T::ZERO; n_regs];
-        regs[obs_dim..obs_dim + c.consts.len()].copy_from_slice(&c.consts);
-        Ok(Program::new(
-            obs_dim,
-            self.action_dim(),
-            c.tape,
-            c.terms,
-            regs,
-        ))
+        let mut regs = alloc::vec![T::ZERO; obs_dim + em.consts.len() + em.temps as usize];
+        regs[obs_dim..obs_dim + em.consts.len()].copy_from_slice(&em.consts);
+        let out_map = (0..self.action_dim())
+            .map(|i| {
+                let (low, high) = (self.meta.action_low[i], self.meta.action_high[i]);
+                if low == -1.0 && high == 1.0 {
+                    OutMap::Tanh
+                } else {
+                    let lo = T::from_f64(low);
+                    OutMap::Scaled {
+                        lo,
+                        range: T::from_f64(high) - lo,
+                    }
+                }
+            })
+            .collect();
+        Ok(Program::new(obs_dim, em.tape, em.terms, out_map, regs))
     }
 }

@@ -3,16 +3,23 @@
 //! A [`Program`] is a tape of [`Instr`]uctions over one register file laid out as
 //! `[observations | constants | temporaries]`. Evaluating copies the observation into the first
 //! registers and runs the tape once, front to back: no recursion, no allocation, no branches but
-//! the instruction dispatch and the operators' own clamps. The register file is allocated at
-//! compile time and lives in the program, which is why the evaluation methods take `&mut self`;
-//! for several threads, clone the program (it is small: a few hundred bytes for a pruned policy).
+//! the instruction dispatch and the operators' own. The register file is allocated at compile
+//! time and lives in the program, which is why the evaluation methods take `&mut self`; for
+//! several threads, clone the program (it is small: a few hundred bytes for a pruned policy).
+//!
+//! The instruction set follows the network's shape: every operator reads linear combinations of
+//! earlier values, so an operator instruction may compute its argument's linear combination
+//! itself ([`Instr::ApplyAffine`], [`Instr::ApplyLin`], and the same for the outputs), which
+//! saves a dispatch and a round trip through the register file per operator. How the compiler
+//! orders the tape (independent work side by side) is in [`crate::compile`].
 //!
 //! [`Program::act`] panics on slices of the wrong length, like `copy_from_slice`;
 //! [`Program::act_checked`] returns an [`EvalError`] instead, and also reports non-finite
 //! observations (which the clamps could otherwise hide: `mul(inf, 1)` is 100) and non-finite
 //! actions. The batch variants take rows of observations and actions, row-major, and run the
-//! tape over blocks of [`LANES`] states at once (a second register file, also allocated at
-//! compile time).
+//! same tape over blocks of [`LANES`] states at once (a second register file, also allocated at
+//! compile time): one generic interpreter ([`run`]) serves both, over a [`Pack`] of one value or
+//! of `LANES`.
 
 use crate::error::EvalError;
 use crate::ops::{self, Real};
@@ -21,10 +28,34 @@ use alloc::vec::Vec;
 /// A register index.
 pub(crate) type Reg = u32;
 
-/// One instruction. Each performs exactly the operations of the tree evaluator for its node.
+/// A one-argument operator an instruction applies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Unary {
+    Sin,
+    Cos,
+    /// Regularized `exp`.
+    Exp,
+    /// Regularized `log`.
+    Log,
+}
+
+impl Unary {
+    #[inline(always)]
+    fn apply<T: Real>(self, x: T) -> T {
+        match self {
+            Unary::Sin => x.sin(),
+            Unary::Cos => x.cos(),
+            Unary::Exp => ops::exp(x),
+            Unary::Log => ops::log(x),
+        }
+    }
+}
+
+/// One instruction. Each performs exactly the floating-point operations of the tree evaluator
+/// for its node(s), in the same order. `start, len` index the program's shared term list.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum Instr<T> {
-    /// `dst = bias + w_0*r_0 + w_1*r_1 + ...` over `terms[start..start + len]`, added in order.
+    /// `dst = bias + w_0*r_0 + w_1*r_1 + ...`, added in order.
     Lin {
         dst: Reg,
         start: u32,
@@ -32,113 +63,60 @@ pub(crate) enum Instr<T> {
         bias: T,
     },
     /// `dst = bias + w*src`: a linear combination of one term.
-    Affine {
+    Affine { dst: Reg, src: Reg, w: T, bias: T },
+    /// `dst = op(src)`.
+    Apply { op: Unary, dst: Reg, src: Reg },
+    /// `dst = op(bias + w*src)`.
+    ApplyAffine {
+        op: Unary,
         dst: Reg,
         src: Reg,
         w: T,
         bias: T,
     },
+    /// `dst = op(bias + w_0*r_0 + ...)`.
+    ApplyLin {
+        op: Unary,
+        dst: Reg,
+        start: u32,
+        len: u32,
+        bias: T,
+    },
     /// Regularized `mul`.
-    Mul {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Mul { dst: Reg, a: Reg, b: Reg },
     /// Regularized `div`.
-    Div {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Div { dst: Reg, a: Reg, b: Reg },
     /// Exact `a * b`.
-    Product {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Product { dst: Reg, a: Reg, b: Reg },
     /// Exact `a / b`.
-    Quotient {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
-    Sin {
-        dst: Reg,
-        a: Reg,
-    },
-    Cos {
-        dst: Reg,
-        a: Reg,
-    },
-    /// Regularized `exp`.
-    Exp {
-        dst: Reg,
-        a: Reg,
-    },
-    /// Regularized `log`.
-    Log {
-        dst: Reg,
-        a: Reg,
-    },
-    /// The identity operator.
-    Copy {
-        dst: Reg,
-        a: Reg,
-    },
-    Cond {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-        c: Reg,
-    },
-    /// `out[action] = tanh(src)` (action bounds `[-1, 1]`).
-    OutTanh {
+    Quotient { dst: Reg, a: Reg, b: Reg },
+    Cond { dst: Reg, a: Reg, b: Reg, c: Reg },
+    /// `out[action] = transform(src)`, the output transform of [`crate::policy::output_transform`]
+    /// with the action's bounds ([`OutMap`]).
+    Out { action: u32, src: Reg },
+    /// `out[action] = transform(bias + w*src)`.
+    OutAffine {
         action: u32,
         src: Reg,
+        w: T,
+        bias: T,
     },
-    /// `out[action] = lo + (tanh(src) + 1) * 0.5 * range`.
-    OutScaled {
+    /// `out[action] = transform(bias + w_0*r_0 + ...)`.
+    OutLin {
         action: u32,
-        src: Reg,
-        lo: T,
-        range: T,
+        start: u32,
+        len: u32,
+        bias: T,
     },
 }
 
-impl<T> Instr<T> {
-    /// Rewrites every register operand (not `terms`, which the caller rewrites).
-    pub(crate) fn map_registers(&mut self, f: impl Fn(Reg) -> Reg) {
-        match self {
-            Instr::Lin { dst, .. } => *dst = f(*dst),
-            Instr::Affine { dst, src, .. } => {
-                *dst = f(*dst);
-                *src = f(*src);
-            }
-            Instr::Mul { dst, a, b }
-            | Instr::Div { dst, a, b }
-            | Instr::Product { dst, a, b }
-            | Instr::Quotient { dst, a, b } => {
-                *dst = f(*dst);
-                *a = f(*a);
-                *b = f(*b);
-            }
-            Instr::Sin { dst, a }
-            | Instr::Cos { dst, a }
-            | Instr::Exp { dst, a }
-            | Instr::Log { dst, a }
-            | Instr::Copy { dst, a } => {
-                *dst = f(*dst);
-                *a = f(*a);
-            }
-            Instr::Cond { dst, a, b, c } => {
-                *dst = f(*dst);
-                *a = f(*a);
-                *b = f(*b);
-                *c = f(*c);
-            }
-            Instr::OutTanh { src, .. } | Instr::OutScaled { src, .. } => *src = f(*src),
-        }
-    }
+/// How an action's `tanh` maps to its bounds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum OutMap<T> {
+    /// Bounds `[-1, 1]`: the action is `tanh(f)`.
+    Tanh,
+    /// `lo + (tanh(f) + 1) * 0.5 * range`.
+    Scaled { lo: T, range: T },
 }
 
 /// A compiled policy, evaluating in `T` (`f32` or `f64`). Made by [`crate::Policy::compile`].
@@ -148,6 +126,7 @@ pub struct Program<T: Real> {
     action_dim: usize,
     tape: Vec<Instr<T>>,
     terms: Vec<(T, Reg)>,
+    out_map: Vec<OutMap<T>>,
     /// The register file of single-state evaluation.
     regs: Vec<T>,
     /// The register file of batch evaluation: [`LANES`] states side by side per register.
@@ -158,24 +137,25 @@ pub struct Program<T: Real> {
 
 /// States evaluated side by side by the batch methods. Each instruction is dispatched once per
 /// block of `LANES` states and its operator applied to all of them, which amortises the dispatch
-/// and lets the CPU overlap the independent operator calls (a single state is a chain of
-/// dependent calls, bound by their latency).
+/// and lets the CPU overlap the independent operator calls.
 pub const LANES: usize = 8;
 
 impl<T: Real> Program<T> {
     pub(crate) fn new(
         obs_dim: usize,
-        action_dim: usize,
         tape: Vec<Instr<T>>,
         terms: Vec<(T, Reg)>,
+        out_map: Vec<OutMap<T>>,
         regs: Vec<T>,
     ) -> Self {
         let lanes = regs.iter().map(|&r| [r; LANES]).collect();
+        let action_dim = out_map.len();
         Self {
             obs_dim,
             action_dim,
             tape,
             terms,
+            out_map,
             regs,
             lanes,
             lane_out: alloc::vec![[T::ZERO; LANES]; action_dim],
@@ -211,7 +191,13 @@ impl<T: Real> Program<T> {
         assert_eq!(obs.len(), self.obs_dim, "observation length");
         assert_eq!(action.len(), self.action_dim, "action length");
         self.regs[..self.obs_dim].copy_from_slice(obs);
-        run(&self.tape, &self.terms, &mut self.regs, action);
+        run(
+            &self.tape,
+            &self.terms,
+            &self.out_map,
+            &mut self.regs,
+            action,
+        );
     }
 
     /// [`Program::act`] that reports wrong lengths, non-finite observations (nothing is
@@ -242,7 +228,13 @@ impl<T: Real> Program<T> {
                     self.lanes[i][l] = v;
                 }
             }
-            run_lanes(&self.tape, &self.terms, &mut self.lanes, &mut self.lane_out);
+            run(
+                &self.tape,
+                &self.terms,
+                &self.out_map,
+                &mut self.lanes,
+                &mut self.lane_out,
+            );
             for l in 0..k {
                 let row = &mut actions[(first + l) * a..(first + l + 1) * a];
                 for (j, slot) in row.iter_mut().enumerate() {
@@ -308,9 +300,84 @@ fn check_finite_actions<T: Real>(action: &[T], row: usize) -> Result<(), EvalErr
     }
 }
 
+/// What one register holds: a single value (one state) or [`LANES`] of them (a batch block).
+/// The interpreter is written once against this; each operation is applied lane by lane.
+trait Pack<T: Real>: Copy {
+    fn splat(v: T) -> Self;
+    fn map(self, f: impl Fn(T) -> T) -> Self;
+    fn zip(self, other: Self, f: impl Fn(T, T) -> T) -> Self;
+    fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self;
+}
+
+impl<T: Real> Pack<T> for T {
+    #[inline(always)]
+    fn splat(v: T) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(T) -> T) -> Self {
+        f(self)
+    }
+    #[inline(always)]
+    fn zip(self, other: Self, f: impl Fn(T, T) -> T) -> Self {
+        f(self, other)
+    }
+    #[inline(always)]
+    fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self {
+        f(self, b, c)
+    }
+}
+
+impl<T: Real> Pack<T> for [T; LANES] {
+    #[inline(always)]
+    fn splat(v: T) -> Self {
+        [v; LANES]
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(T) -> T) -> Self {
+        core::array::from_fn(|l| f(self[l]))
+    }
+    #[inline(always)]
+    fn zip(self, other: Self, f: impl Fn(T, T) -> T) -> Self {
+        core::array::from_fn(|l| f(self[l], other[l]))
+    }
+    #[inline(always)]
+    fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self {
+        core::array::from_fn(|l| f(self[l], b[l], c[l]))
+    }
+}
+
+/// `bias + w_0*r_0 + w_1*r_1 + ...`, in order.
+#[inline(always)]
+fn linear<T: Real, P: Pack<T>>(terms: &[(T, Reg)], bias: T, regs: &[P]) -> P {
+    let mut acc = P::splat(bias);
+    for &(w, r) in terms {
+        acc = acc.zip(regs[r as usize], |a, x| a + w * x);
+    }
+    acc
+}
+
+/// The output transform of [`crate::policy::output_transform`].
+#[inline(always)]
+fn transform<T: Real, P: Pack<T>>(f: P, map: OutMap<T>) -> P {
+    match map {
+        OutMap::Tanh => f.map(T::tanh),
+        OutMap::Scaled { lo, range } => {
+            f.map(|x| lo + (x.tanh() + T::ONE) * T::from_f64(0.5) * range)
+        }
+    }
+}
+
 /// Runs the tape once. `regs` holds the observation in its first registers.
 #[inline(always)]
-fn run<T: Real>(tape: &[Instr<T>], terms: &[(T, Reg)], regs: &mut [T], out: &mut [T]) {
+fn run<T: Real, P: Pack<T>>(
+    tape: &[Instr<T>],
+    terms: &[(T, Reg)],
+    out_map: &[OutMap<T>],
+    regs: &mut [P],
+    out: &mut [P],
+) {
+    let span = |start: u32, len: u32| &terms[start as usize..(start + len) as usize];
     for ins in tape {
         match *ins {
             Instr::Lin {
@@ -318,115 +385,98 @@ fn run<T: Real>(tape: &[Instr<T>], terms: &[(T, Reg)], regs: &mut [T], out: &mut
                 start,
                 len,
                 bias,
-            } => {
-                let mut acc = bias;
-                for &(w, r) in &terms[start as usize..(start + len) as usize] {
-                    acc = acc + w * regs[r as usize];
-                }
-                regs[dst as usize] = acc;
-            }
+            } => regs[dst as usize] = linear(span(start, len), bias, regs),
             Instr::Affine { dst, src, w, bias } => {
-                regs[dst as usize] = bias + w * regs[src as usize];
+                regs[dst as usize] = regs[src as usize].map(|x| bias + w * x);
+            }
+            Instr::Apply { op, dst, src } => {
+                regs[dst as usize] = regs[src as usize].map(|x| op.apply(x));
+            }
+            Instr::ApplyAffine {
+                op,
+                dst,
+                src,
+                w,
+                bias,
+            } => regs[dst as usize] = regs[src as usize].map(|x| op.apply(bias + w * x)),
+            Instr::ApplyLin {
+                op,
+                dst,
+                start,
+                len,
+                bias,
+            } => {
+                regs[dst as usize] = linear(span(start, len), bias, regs).map(|x| op.apply(x));
             }
             Instr::Mul { dst, a, b } => {
-                regs[dst as usize] = ops::mul(regs[a as usize], regs[b as usize]);
+                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], ops::mul);
             }
             Instr::Div { dst, a, b } => {
-                regs[dst as usize] = ops::div(regs[a as usize], regs[b as usize]);
+                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], ops::div);
             }
             Instr::Product { dst, a, b } => {
-                regs[dst as usize] = regs[a as usize] * regs[b as usize];
+                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], |x, y| x * y);
             }
             Instr::Quotient { dst, a, b } => {
-                regs[dst as usize] = regs[a as usize] / regs[b as usize];
+                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], |x, y| x / y);
             }
-            Instr::Sin { dst, a } => regs[dst as usize] = regs[a as usize].sin(),
-            Instr::Cos { dst, a } => regs[dst as usize] = regs[a as usize].cos(),
-            Instr::Exp { dst, a } => regs[dst as usize] = ops::exp(regs[a as usize]),
-            Instr::Log { dst, a } => regs[dst as usize] = ops::log(regs[a as usize]),
-            Instr::Copy { dst, a } => regs[dst as usize] = regs[a as usize],
             Instr::Cond { dst, a, b, c } => {
                 regs[dst as usize] =
-                    ops::cond(regs[a as usize], regs[b as usize], regs[c as usize]);
+                    regs[a as usize].zip3(regs[b as usize], regs[c as usize], ops::cond);
             }
-            Instr::OutTanh { action, src } => out[action as usize] = regs[src as usize].tanh(),
-            Instr::OutScaled {
+            Instr::Out { action, src } => {
+                let i = action as usize;
+                out[i] = transform(regs[src as usize], out_map[i]);
+            }
+            Instr::OutAffine {
                 action,
                 src,
-                lo,
-                range,
+                w,
+                bias,
             } => {
-                let t = regs[src as usize].tanh();
-                out[action as usize] = lo + (t + T::ONE) * T::from_f64(0.5) * range;
+                let i = action as usize;
+                out[i] = transform(regs[src as usize].map(|x| bias + w * x), out_map[i]);
+            }
+            Instr::OutLin {
+                action,
+                start,
+                len,
+                bias,
+            } => {
+                let i = action as usize;
+                out[i] = transform(linear(span(start, len), bias, regs), out_map[i]);
             }
         }
     }
 }
 
-/// Runs the tape once over a block of [`LANES`] states; `regs[i][l]` is register `i` of state
-/// `l`. The same operations as [`run`], lane by lane.
-fn run_lanes<T: Real>(
-    tape: &[Instr<T>],
-    terms: &[(T, Reg)],
-    regs: &mut [[T; LANES]],
-    out: &mut [[T; LANES]],
-) {
-    let lanes2 = |x: [T; LANES], y: [T; LANES], f: fn(T, T) -> T| {
-        core::array::from_fn::<T, LANES, _>(|l| f(x[l], y[l]))
-    };
-    for ins in tape {
-        match *ins {
-            Instr::Lin {
-                dst,
-                start,
-                len,
-                bias,
-            } => {
-                let mut acc = [bias; LANES];
-                for &(w, r) in &terms[start as usize..(start + len) as usize] {
-                    let x = regs[r as usize];
-                    for l in 0..LANES {
-                        acc[l] = acc[l] + w * x[l];
-                    }
-                }
-                regs[dst as usize] = acc;
+impl<T> Instr<T> {
+    /// Rewrites every register operand (not `terms`, which the caller rewrites).
+    pub(crate) fn map_registers(&mut self, f: impl Fn(Reg) -> Reg) {
+        match self {
+            Instr::Lin { dst, .. } | Instr::ApplyLin { dst, .. } => *dst = f(*dst),
+            Instr::Affine { dst, src, .. }
+            | Instr::Apply { dst, src, .. }
+            | Instr::ApplyAffine { dst, src, .. } => {
+                *dst = f(*dst);
+                *src = f(*src);
             }
-            Instr::Affine { dst, src, w, bias } => {
-                regs[dst as usize] = regs[src as usize].map(|x| bias + w * x);
+            Instr::Mul { dst, a, b }
+            | Instr::Div { dst, a, b }
+            | Instr::Product { dst, a, b }
+            | Instr::Quotient { dst, a, b } => {
+                *dst = f(*dst);
+                *a = f(*a);
+                *b = f(*b);
             }
-            Instr::Mul { dst, a, b } => {
-                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], ops::mul);
-            }
-            Instr::Div { dst, a, b } => {
-                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], ops::div);
-            }
-            Instr::Product { dst, a, b } => {
-                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], |x, y| x * y);
-            }
-            Instr::Quotient { dst, a, b } => {
-                regs[dst as usize] = lanes2(regs[a as usize], regs[b as usize], |x, y| x / y);
-            }
-            Instr::Sin { dst, a } => regs[dst as usize] = regs[a as usize].map(T::sin),
-            Instr::Cos { dst, a } => regs[dst as usize] = regs[a as usize].map(T::cos),
-            Instr::Exp { dst, a } => regs[dst as usize] = regs[a as usize].map(ops::exp),
-            Instr::Log { dst, a } => regs[dst as usize] = regs[a as usize].map(ops::log),
-            Instr::Copy { dst, a } => regs[dst as usize] = regs[a as usize],
             Instr::Cond { dst, a, b, c } => {
-                let (x, y, z) = (regs[a as usize], regs[b as usize], regs[c as usize]);
-                regs[dst as usize] = core::array::from_fn(|l| ops::cond(x[l], y[l], z[l]));
+                *dst = f(*dst);
+                *a = f(*a);
+                *b = f(*b);
+                *c = f(*c);
             }
-            Instr::OutTanh { action, src } => {
-                out[action as usize] = regs[src as usize].map(T::tanh)
-            }
-            Instr::OutScaled {
-                action,
-                src,
-                lo,
-                range,
-            } => {
-                out[action as usize] =
-                    regs[src as usize].map(|x| lo + (x.tanh() + T::ONE) * T::from_f64(0.5) * range);
-            }
+            Instr::Out { src, .. } | Instr::OutAffine { src, .. } => *src = f(*src),
+            Instr::OutLin { .. } => {}
         }
     }
 }

@@ -191,10 +191,14 @@ fn checked_batch_reports_lengths_and_rows() {
 
 #[test]
 fn constants_fold_and_leaves_cost_no_instruction() {
-    // sin(1)*2 + x0: the constant folds, the sum is one instruction, plus the output.
+    // sin(1)*2 + x0: the constant folds, and the output instruction computes the affine sum
+    // itself (`OutAffine`), so the whole policy is one instruction.
     let p = Policy::parse("version: 1\nobs x0\na0 = tanh(2*sin(1) + x0)\n").unwrap();
     let prog = p.compile::<f64>().unwrap();
-    assert_eq!(prog.n_instructions(), 2);
+    assert_eq!(prog.n_instructions(), 1);
+    // An operator computes its own argument's sum too: exp(0.5*x0 + 1), then the output.
+    let p = Policy::parse("version: 1\nobs x0\na0 = tanh(exp(0.5*x0 + 1))\n").unwrap();
+    assert_eq!(p.compile::<f64>().unwrap().n_instructions(), 2);
     // A whole constant formula is just the output instruction.
     let p = Policy::parse("version: 1\nobs x0\na0 = tanh(exp(cos(0.5)))\n").unwrap();
     assert_eq!(p.compile::<f32>().unwrap().n_instructions(), 1);
