@@ -3,6 +3,11 @@
 //!
 //! ```text
 //! <run>/checkpoints/LATEST              name of the newest complete checkpoint
+//! <run>/checkpoints/BEST                name of the selected model (see below)
+//! <run>/checkpoints/best-000030/
+//!     model.safetensors   the model after the iteration whose deployed policy scored the
+//!                         highest mean return on the train tasks (ties: the later one)
+//!     best.json           that iteration's train and test returns
 //! <run>/checkpoints/ckpt-000012/
 //!     model.safetensors   every network (encoder., actor., critic., target.), with metadata:
 //!                         format, the resolved config (JSON), sizes, the task set, iteration
@@ -15,6 +20,14 @@
 //! then is `LATEST` replaced (atomically). Older checkpoints beyond `keep_checkpoints` are
 //! removed afterwards. `model.safetensors` is self-contained: it is what `CspModel::load` and
 //! `csp-export` read.
+//!
+//! Model selection: soft actor-critic on cart-pole reaches the maximum return and then drifts
+//! away from it and back (the Q values keep growing after the returns saturate), so the model
+//! after the last iteration is often not the best one the run produced. Every evaluation scores
+//! the deployed policy on the train tasks; the model with the best such score is kept as
+//! `best-N` and is what a run directory resolves to for evaluation and export. The selection
+//! uses only train tasks, so the test-task return it reports stays an out-of-distribution
+//! measurement. A specific checkpoint can always be named by its directory.
 
 use crate::config::TrainConfig;
 use crate::fsutil::write_atomic;
@@ -89,6 +102,27 @@ pub struct RunState {
     pub rngs: BTreeMap<String, RngState>,
     /// Adam step counts by optimizer name.
     pub adam_steps: BTreeMap<String, u64>,
+    /// The selected model so far (`checkpoints/BEST`).
+    #[serde(default)]
+    pub best: Option<BestModel>,
+}
+
+/// Which model a run selected, and why (`best.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestModel {
+    /// Completed iterations when it was saved (as in `ckpt-N` names).
+    pub iteration: usize,
+    /// Mean return of the deployed policy on the evaluated train tasks (the selection score).
+    pub train_return: f64,
+    /// Mean return on the test tasks at the same evaluation (reported, never used to select).
+    pub test_return: f64,
+}
+
+impl BestModel {
+    /// Whether an evaluation scoring `train_return` replaces this one (ties: the later model).
+    pub fn beaten_by(best: Option<&BestModel>, train_return: f64) -> bool {
+        best.is_none_or(|b| train_return >= b.train_return)
+    }
 }
 
 /// What goes into one checkpoint.
@@ -181,9 +215,58 @@ pub fn save(run: &Path, data: &CheckpointData, keep: usize) -> Result<PathBuf> {
     Ok(final_dir)
 }
 
+/// Writes the selected model: `best-N/` (model and `best.json`) under a temporary name, then
+/// `BEST` (atomically), then removes the previous `best-*` directories.
+pub fn save_best(run: &Path, data: &CheckpointData, best: &BestModel) -> Result<PathBuf> {
+    let dir = checkpoints_dir(run);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let name = format!("best-{:06}", best.iteration);
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    std::fs::create_dir_all(&tmp)?;
+    let meta = model_metadata(
+        data.config,
+        data.obs_dim,
+        data.action_dim,
+        data.tasks,
+        best.iteration,
+    )?;
+    data.model.save(&tmp.join("model.safetensors"), &meta)?;
+    write_atomic(
+        &tmp.join("best.json"),
+        serde_json::to_string_pretty(best)?.as_bytes(),
+    )?;
+    let final_dir = dir.join(&name);
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir)?;
+    }
+    std::fs::rename(&tmp, &final_dir)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), final_dir.display()))?;
+    write_atomic(&dir.join("BEST"), name.as_bytes())?;
+    for e in std::fs::read_dir(&dir)?.filter_map(|e| e.ok()) {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if n.starts_with("best-") && n != name {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+    Ok(final_dir)
+}
+
 /// The newest complete checkpoint of a run directory, if any.
 pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
-    let file = checkpoints_dir(run).join("LATEST");
+    pointed(run, "LATEST")
+}
+
+/// The selected model's directory of a run (`checkpoints/BEST`), if any.
+pub fn best(run: &Path) -> Result<Option<PathBuf>> {
+    pointed(run, "BEST")
+}
+
+/// The checkpoint directory a pointer file (`LATEST`, `BEST`) names.
+fn pointed(run: &Path, pointer: &str) -> Result<Option<PathBuf>> {
+    let file = checkpoints_dir(run).join(pointer);
     if !file.exists() {
         return Ok(None);
     }
@@ -200,8 +283,9 @@ pub fn latest(run: &Path) -> Result<Option<PathBuf>> {
     Ok(Some(dir))
 }
 
-/// Resolves a path given to `CspModel::load` or `evaluate`: a run directory (its latest
-/// checkpoint), a checkpoint directory, or a `model.safetensors` file.
+/// Resolves a path given to `CspModel::load` or `evaluate`: a run directory (its selected model,
+/// `checkpoints/BEST`, or its latest checkpoint before any evaluation), a checkpoint directory,
+/// or a `model.safetensors` file.
 pub fn model_file(path: &Path) -> Result<PathBuf> {
     if path.is_file() {
         return Ok(path.to_path_buf());
@@ -215,10 +299,10 @@ pub fn model_file(path: &Path) -> Result<PathBuf> {
     if path.join("model.safetensors").is_file() {
         return Ok(path.join("model.safetensors"));
     }
-    match latest(path)? {
+    match best(path)?.map_or_else(|| latest(path), |b| Ok(Some(b)))? {
         Some(dir) => Ok(dir.join("model.safetensors")),
         None => bail!(
-            "{}: no checkpoint yet (expected checkpoints/LATEST; has the run finished its first iteration?)",
+            "{}: no checkpoint yet (expected checkpoints/BEST or LATEST; has the run finished its first iteration?)",
             path.display()
         ),
     }

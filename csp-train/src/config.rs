@@ -320,7 +320,7 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
 fn apply_cpu_setting(c: &mut TrainConfig) {
     match c.env.as_str() {
         "cartpole-fl-ood" => {
-            c.iterations = 60;
+            c.iterations = 40;
             c.train_steps_per_iteration = 250;
             c.critic_hidden = vec![128, 128];
             c.encoder_hidden = vec![128, 128];
@@ -340,13 +340,15 @@ fn apply_cpu_setting(c: &mut TrainConfig) {
             c.schedule_iterations = 30;
         }
         _ => {
-            // MuJoCo families: 200-step horizons, 11-20 observations.
-            c.iterations = 40;
-            c.train_steps_per_iteration = 300;
+            // MuJoCo families: 200-step horizons, 11-20 observations, 1-6 actions; a gradient
+            // step costs 100-400 ms here (Half-Cheetah's six symbolic networks the most), so
+            // 30 x 200 steps keeps every family within an hour on two cores.
+            c.iterations = 30;
+            c.train_steps_per_iteration = 200;
             c.critic_hidden = vec![128, 128];
             c.encoder_hidden = vec![128, 128];
             c.batch_size = 128;
-            c.schedule_iterations = 30;
+            c.schedule_iterations = 20;
         }
     }
 }
@@ -472,8 +474,21 @@ impl TrainConfig {
     pub fn load(path: &Path) -> Result<TrainConfig> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+        toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))
     }
+}
+
+/// A TOML error as one line, `file:line:column: message` (toml's own display draws the line
+/// with a caret over several lines, which does not fit a one-line CLI error).
+fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> anyhow::Error {
+    let at = e.span().map_or(String::new(), |span| {
+        let before = &text[..span.start.min(text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        format!(":{line}:{column}")
+    });
+    let message = e.message().trim().replace('\n', "; ");
+    anyhow::anyhow!("{}{at}: {message}", path.display())
 }
 
 /// Reads a TOML (`.toml`) or JSON (any other extension) file of overrides.
@@ -482,7 +497,8 @@ pub fn read_overrides(path: &Path) -> Result<ConfigOverrides> {
         .with_context(|| format!("reading config file {}", path.display()))?;
     let is_toml = path.extension().is_some_and(|e| e == "toml");
     if is_toml {
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!("config file {}: {e}", path.display()))
+        toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("config file {}", toml_error(path, &text, &e)))
     } else {
         serde_json::from_str(&text)
             .map_err(|e| anyhow::anyhow!("config file {}: {e}", path.display()))

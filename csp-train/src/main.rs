@@ -207,6 +207,15 @@ fn run(t: &mut Trainer, quiet: bool) -> Result<()> {
         s.last_train_return
             .map_or("-".into(), |v| format!("{v:.2}")),
     );
+    if let Some(b) = &s.best {
+        println!(
+            "selected model (best train-task return, what `evaluate` and csp-export use for this run): \
+             after iteration {}, train return {:.2}, test return {:.2}",
+            b.iteration - 1,
+            b.train_return,
+            b.test_return
+        );
+    }
     Ok(())
 }
 

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use std::path::Path;
 
 /// Column names, in file order.
-pub const COLUMNS: [&str; 22] = [
+pub const COLUMNS: [&str; 23] = [
     "iteration",
     "env_steps",
     "grad_steps",
@@ -32,6 +32,7 @@ pub const COLUMNS: [&str; 22] = [
     "l0_target",
     "test_kept_paths",
     "train_kept_paths",
+    "best_iteration",
 ];
 
 /// One row; `None` is an empty cell (e.g. no evaluation that iteration).

@@ -17,7 +17,7 @@
 //! stopped. Single-task mode is the same loop with one task and no encoder.
 
 use crate::agent::Agent;
-use crate::checkpoint::{self, CheckpointData, RngState, RunState};
+use crate::checkpoint::{self, BestModel, CheckpointData, RngState, RunState};
 use crate::collect::{Collected, TaskBuffers, ZSource, collect};
 use crate::config::{TrainConfig, family_defaults};
 use crate::evaluate::{EvalSummary, evaluate_tasks};
@@ -104,6 +104,8 @@ pub struct RunSummary {
     pub wall_s: f64,
     pub last_test_return: Option<f64>,
     pub last_train_return: Option<f64>,
+    /// The selected model (`checkpoints/BEST`): best deployed return on the train tasks.
+    pub best: Option<BestModel>,
 }
 
 /// A training run bound to its directory.
@@ -190,6 +192,7 @@ impl Trainer {
                 wall_s: 0.0,
                 rngs: BTreeMap::new(),
                 adam_steps: BTreeMap::new(),
+                best: None,
             },
             metrics: Metrics::default(),
             run_dir: run_dir.to_path_buf(),
@@ -324,6 +327,7 @@ impl Trainer {
             wall_s: self.state.wall_s,
             last_test_return: last.and_then(|r| r.get("test_return")),
             last_train_return: last.and_then(|r| r.get("train_return")),
+            best: self.state.best.clone(),
         })
     }
 
@@ -471,6 +475,19 @@ impl Trainer {
                 row.set("test_kept_paths", te.mean_kept_paths);
             }
         }
+        if let Some(tr) = &train_eval
+            && BestModel::beaten_by(self.state.best.as_ref(), tr.mean_return)
+        {
+            self.state.best = Some(BestModel {
+                iteration: self.state.iteration,
+                train_return: tr.mean_return,
+                test_return: test_eval.as_ref().map_or(f64::NAN, |t| t.mean_return),
+            });
+            self.save_best()?;
+        }
+        if let Some(b) = &self.state.best {
+            row.set("best_iteration", b.iteration as f64 - 1.0);
+        }
         self.metrics.rows.push(row.clone());
         self.metrics.save(&self.run_dir.join("metrics.csv"))?;
         let title = format!("{} (seed {})", self.cfg.env, self.cfg.seed);
@@ -518,6 +535,25 @@ impl Trainer {
             layout,
             &mut self.rng_sample,
             &self.device,
+        )
+    }
+
+    /// Writes the current model as the selected one (`state.best`).
+    fn save_best(&mut self) -> Result<PathBuf> {
+        let best = self.state.best.clone().expect("set by the caller");
+        checkpoint::save_best(
+            &self.run_dir,
+            &CheckpointData {
+                config: &self.cfg,
+                obs_dim: self.spec.obs_dim,
+                action_dim: self.spec.action_dim,
+                tasks: &self.tasks,
+                model: self.agent.ps.to_host("")?,
+                optim: HostTensors::default(),
+                replay: HostTensors::default(),
+                state: self.state.clone(),
+            },
+            &best,
         )
     }
 

@@ -168,6 +168,35 @@ fn learns_a_trivial_contextual_task() {
         last > -1.0,
         "deployed test return {last} (before training {first}) did not reach -1 (best 0)"
     );
+
+    // Model selection: the kept model is the last of the iterations with the best train-task
+    // return, and a run directory resolves to it.
+    let train: Vec<f64> = t
+        .metrics()
+        .rows
+        .iter()
+        .map(|r| r.get("train_return").unwrap())
+        .collect();
+    let top = train.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let at = train.iter().rposition(|&v| v == top).unwrap();
+    let best = s.best.expect("a run that evaluated selects a model");
+    assert_eq!((best.iteration, best.train_return), (at + 1, top));
+    let test_at = t.metrics().rows[at].get("test_return").unwrap();
+    assert_eq!(best.test_return, test_at);
+    let resolved = csp_train::checkpoint::model_file(dir.path()).unwrap();
+    assert!(
+        resolved.ends_with(format!("checkpoints/best-{:06}/model.safetensors", at + 1)),
+        "{}",
+        resolved.display()
+    );
+    let dirs: Vec<String> = std::fs::read_dir(dir.path().join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("best-"))
+        .collect();
+    assert_eq!(dirs.len(), 1, "older selected models are removed: {dirs:?}");
+    let model = CspModel::load(dir.path(), &candle_core::Device::Cpu).unwrap();
+    assert_eq!(model.iteration(), at + 1);
 }
 
 #[test]

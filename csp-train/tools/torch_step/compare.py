@@ -127,7 +127,8 @@ def main():
     workdir = tempfile.mkdtemp(prefix="torch_step-")
     bench, cli = build(workdir)
     write_configs(cli, workdir)
-    commit = run(["git", "log", "-1", "--format=%h %s", "--", "csp-train"]).strip()
+    commit = run(["git", "log", "-1", "--format=%h %s", "--", "csp-train/src", "csp-train/benches",
+                  "csp-train/Cargo.toml"]).strip()
     dirty = run(["git", "status", "--short", "--", "csp-train/src", "csp-train/benches"]).strip()
     print(f"csp-train at {commit}" + (" (with uncommitted changes)" if dirty else ""))
     print(f"{args.rounds} rounds x threads {threads}, {args.steps} timed steps per case and run\n", flush=True)

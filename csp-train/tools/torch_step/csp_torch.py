@@ -271,12 +271,11 @@ def n_layers(p, prefix):
 
 
 def mlp(p, prefix, x):
-    """ReLU MLP `x @ w + b` over the layers `prefix.l{i}`."""
+    """ReLU MLP `x @ w + b` over the layers `prefix.l{i}` (one `addmm` per layer for 2-d `x`)."""
     last = n_layers(p, prefix) - 1
     for i in range(last + 1):
-        x = torch.addmm(p[f"{prefix}.l{i}.b"], x, p[f"{prefix}.l{i}.w"]) if x.dim() == 2 else (
-            x @ p[f"{prefix}.l{i}.w"] + p[f"{prefix}.l{i}.b"]
-        )
+        w, b = p[f"{prefix}.l{i}.w"], p[f"{prefix}.l{i}.b"]
+        x = torch.addmm(b, x, w) if x.dim() == 2 else x @ w + b
         if i < last:
             x = torch.relu(x)
     return x

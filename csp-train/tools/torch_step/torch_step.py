@@ -18,6 +18,7 @@ Sub-commands:
   losses and updated weights must agree (they are the same computation written two ways).
 * `flops`: matrix-multiply FLOPs of one step of each variant (torch's FlopCounterMode) next to
   the count of the products csp-train's Rust step performs (computed from its code's shapes).
+* `profile`: torch.profiler's operator table of one step.
 * `matmul`: PyTorch's f32 `[2560 x 300] x [300 x 300]` rate, the product the README quotes for
   candle.
 
@@ -195,6 +196,27 @@ def cmd_flops(args):
             print(f"  PyTorch {variant:<10} counted {counter.get_total_flops() / 1e9:7.3f} GFLOP ({detail})")
 
 
+def cmd_profile(args):
+    """torch.profiler's table of one step (after two warm-up steps) per case and variant."""
+    from torch.profiler import ProfilerActivity, profile
+
+    torch.set_num_threads(args.threads)
+    for case in args.case.split(","):
+        cfg = config_for(case, args.config_dir)
+        for variant in args.variant.split(","):
+            stepper = VARIANTS[variant](cfg, init_params(cfg, 0))
+            gen = torch.Generator().manual_seed(1)
+            buffers = random_buffers(cfg, gen)
+            tau, l0 = cfg.schedule(ITERATION)
+            for _ in range(2):
+                stepper.step(sample_batch(buffers, cfg, gen), draw_noise(cfg, gen, torch.float32), tau, l0)
+            batch, noise = sample_batch(buffers, cfg, gen), draw_noise(cfg, gen, torch.float32)
+            with profile(activities=[ProfilerActivity.CPU]) as prof:
+                stepper.step(batch, noise, tau, l0)
+            print(f"{case}, {variant}, {args.threads} thread(s)")
+            print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=args.rows))
+
+
 def cmd_matmul(args):
     torch.set_num_threads(args.threads)
     x, w = torch.randn(2560, 300), torch.randn(300, 300)
@@ -215,14 +237,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name, help_ in (("time", "milliseconds per step"), ("check", "authors' == efficient"),
-                        ("flops", "matrix-multiply FLOPs per step"), ("matmul", "PyTorch's product rate")):
+                        ("flops", "matrix-multiply FLOPs per step"), ("profile", "torch.profiler table"),
+                        ("matmul", "PyTorch's product rate")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
         p.add_argument("--case", default="cartpole,hopper", help="cartpole, hopper or both (default)")
         p.add_argument("--config-dir", help="directory with <case>.toml from `csp-train show-config "
                        "--setting paper` (default: the built-in copy of the paper numbers)")
-        if name == "time":
+        if name in ("time", "profile"):
             p.add_argument("--variant", default="authors,efficient", help="authors, efficient or both")
+        if name == "profile":
+            p.add_argument("--rows", type=int, default=15, help="table rows (default 15)")
+        if name == "time":
             p.add_argument("--steps", type=int, default=15, help="timed steps per case (default 15)")
             p.add_argument("--warmup", type=int, default=3, help="untimed steps first (default 3)")
             p.add_argument("--json", help="write the per-step times and statistics here")
@@ -235,7 +261,9 @@ def main():
     args = ap.parse_args()
     if args.threads < 1:
         ap.error("--threads must be at least 1")
-    {"time": cmd_time, "check": cmd_check, "flops": cmd_flops, "matmul": cmd_matmul}[args.cmd](args)
+    commands = {"time": cmd_time, "check": cmd_check, "flops": cmd_flops, "profile": cmd_profile,
+                "matmul": cmd_matmul}
+    commands[args.cmd](args)
 
 
 if __name__ == "__main__":

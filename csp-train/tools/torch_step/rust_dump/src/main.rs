@@ -1,0 +1,151 @@
+//! Dumps what csp-train's speed bench (`benches/step.rs`) feeds its gradient steps, and what
+//! the steps report, so the PyTorch reference can run on identical weights and data.
+//!
+//! ```text
+//! csp-torch-step-dump OUT_DIR [STEPS]
+//! ```
+//!
+//! For the cart-pole and hopper paper sizes it builds the agent, the random replay buffers and
+//! the batches exactly as the bench does (same seeds), and writes `OUT_DIR/<case>.safetensors`
+//! (every initial parameter under its `ParamStore` name, and `batch<k>.<field>` for each step)
+//! and `OUT_DIR/<case>.json` (the `StepStats` of each step). The step's own noise (z, masks,
+//! actions) comes from csp-train's ChaCha stream and is not dumped.
+
+use anyhow::{Context, Result};
+use candle_core::Device;
+use csp_envs::EnvSpec;
+use csp_train::agent::Agent;
+use csp_train::collect::TaskBuffers;
+use csp_train::config::{Setting, family_defaults};
+use csp_train::noise::Noise;
+use csp_train::params::HostTensors;
+use csp_train::replay::Step;
+use csp_train::sac::{StepBatch, StepParams, StepStats};
+use csp_train::schedule;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// `benches/step.rs::spec`.
+fn spec(obs: usize, act: usize) -> EnvSpec {
+    EnvSpec {
+        name: "bench",
+        obs_dim: obs,
+        action_dim: act,
+        obs_names: (0..obs).map(|i| format!("x{i}")).collect(),
+        obs_latex: (0..obs).map(|i| format!("x_{i}")).collect(),
+        obs_low: vec![f64::NEG_INFINITY; obs],
+        obs_high: vec![f64::INFINITY; obs],
+        action_low: vec![-1.0; act],
+        action_high: vec![1.0; act],
+        horizon: 200,
+    }
+}
+
+/// `benches/step.rs::random_buffers`.
+fn random_buffers(tasks: usize, obs: usize, act: usize, rng: &mut ChaCha8Rng) -> TaskBuffers {
+    let mut b = TaskBuffers::new(tasks, obs, act, 10_000);
+    for t in 0..tasks {
+        for _ in 0..1000 {
+            let o: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let n: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let a: Vec<f32> = (0..act).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let s = Step {
+                obs: &o,
+                action: &a,
+                reward: rng.random_range(-1.0..1.0),
+                next_obs: &n,
+                terminated: rng.random_bool(0.05),
+                truncated: false,
+            };
+            b.rl[t].push(&s);
+            b.enc[t].push(&s);
+        }
+    }
+    b
+}
+
+fn dump(case: &str, family: &str, obs: usize, act: usize, steps: usize, out: &Path) -> Result<()> {
+    let cfg = family_defaults(family, Setting::Paper)?;
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut agent = Agent::new(&cfg, &spec(obs, act), &dev, &mut rng)?;
+    let buffers = random_buffers(cfg.meta_batch.max(10), obs, act, &mut rng);
+    let layout = agent.model.encoder.as_ref().map(|e| e.layout());
+    let params = StepParams::from_config(&cfg);
+    let sched = schedule::at(
+        5,
+        cfg.schedule_iterations,
+        cfg.temperature_target,
+        cfg.l0_target_ratio,
+    );
+    let mut tensors = agent.ps.to_host("")?;
+    let mut noise_rng = ChaCha8Rng::seed_from_u64(1);
+    let mut stats: Vec<StepStats> = Vec::new();
+    for k in 0..steps {
+        let batch = StepBatch::sample(
+            &buffers,
+            cfg.meta_batch,
+            cfg.batch_size,
+            cfg.context_size,
+            layout,
+            &mut rng,
+            &dev,
+        )?;
+        tensors.insert(&format!("batch{k}.obs"), &batch.obs)?;
+        tensors.insert(&format!("batch{k}.actions"), &batch.actions)?;
+        tensors.insert(&format!("batch{k}.rewards"), &batch.rewards)?;
+        tensors.insert(&format!("batch{k}.next_obs"), &batch.next_obs)?;
+        tensors.insert(&format!("batch{k}.terminated"), &batch.terminated)?;
+        let ctx = batch.context.as_ref().context("the paper setting has an encoder")?;
+        tensors.insert(&format!("batch{k}.context"), ctx)?;
+        let mut noise = Noise {
+            rng: &mut noise_rng,
+            device: &dev,
+        };
+        stats.push(agent.train_step(&batch, &params, sched, &mut noise)?);
+    }
+    let meta = BTreeMap::from([("steps".to_string(), steps.to_string())]);
+    tensors.save(&out.join(format!("{case}.safetensors")), &meta)?;
+    let rows: Vec<serde_json::Value> = stats
+        .iter()
+        .map(|s| {
+            StepStats::NAMES
+                .iter()
+                .zip(s.values())
+                .map(|(n, v)| (n.to_string(), serde_json::json!(v)))
+                .collect::<serde_json::Map<_, _>>()
+                .into()
+        })
+        .collect();
+    let json = serde_json::json!({
+        "family": family,
+        "temperature": sched.temperature,
+        "l0_target": sched.l0_target,
+        "stats": rows,
+    });
+    let path = out.join(format!("{case}.json"));
+    std::fs::write(&path, serde_json::to_string_pretty(&json)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!("{case}: {steps} steps dumped to {}", out.display());
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let Some(out) = args.get(1) else {
+        anyhow::bail!("usage: csp-torch-step-dump OUT_DIR [STEPS (default 3)]");
+    };
+    let steps: usize = match args.get(2) {
+        Some(s) => s
+            .parse()
+            .with_context(|| format!("STEPS must be a count, got `{s}`"))?,
+        None => 3,
+    };
+    let out = Path::new(out);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    dump("cartpole", "cartpole-fl-ood", 4, 1, steps, out)?;
+    dump("hopper", "hopper-params", 11, 3, steps, out)?;
+    Ok(())
+}
