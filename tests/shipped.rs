@@ -1,0 +1,262 @@
+//! The model and policies shipped under `examples/` (see `csp::shipped`) against the current
+//! formats and exporter: this fails as soon as they go stale.
+//!
+//! - the model loads (`CspModel::load`), has the family's sizes and 10 test tasks;
+//! - each context loads (csp-train's validating loader) and its z is the model's posterior
+//!   mean of its transitions;
+//! - every policy file equals what the exporter writes now from the shipped model and context
+//!   (JSON, Rust, text, LaTeX), and parses (JSON and text through csp-runtime);
+//! - the real `csp-export` binary writes the same files from a shipped context.
+//!
+//! "Equals": identical text, except that numbers may differ in their last digits (relative
+//! 1e-6): candle picks its matrix kernels by CPU, so another machine may generate weights that
+//! differ in the last bits. A changed format, formula, option or model changes far more.
+//!
+//! Refresh (after retraining, or a deliberate format change), one command:
+//! `tools/refresh-shipped.sh RUN_DIR` (copies RUN_DIR's model, re-exports) or
+//! `tools/refresh-shipped.sh` (re-exports the shipped model); both run this test with
+//! `CSP_UPDATE_SHIPPED` set.
+
+mod common;
+
+use common::{binary, root};
+use csp::export_tasks::{self, TaskExport};
+use csp::shipped;
+use csp_runtime::Policy;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// The exports computed now from the shipped model and contexts (after a refresh when
+/// `CSP_UPDATE_SHIPPED` asks for one), computed once for all tests of this file.
+fn current() -> &'static [TaskExport] {
+    static EXPORTS: OnceLock<Vec<TaskExport>> = OnceLock::new();
+    EXPORTS.get_or_init(|| {
+        if let Some(v) = std::env::var_os("CSP_UPDATE_SHIPPED") {
+            let run = (v != "1").then(|| PathBuf::from(v));
+            let written = shipped::refresh(run.as_deref()).expect("refreshing the shipped files");
+            eprintln!("refreshed {} shipped files:", written.len());
+            for p in written {
+                eprintln!("  {}", p.display());
+            }
+        }
+        let model = shipped::load_model().expect("the shipped model loads");
+        shipped::export_from_shipped_contexts(&model).expect("the shipped contexts export")
+    })
+}
+
+const REFRESH: &str = "if the change is intended, refresh with tools/refresh-shipped.sh";
+
+#[test]
+fn the_shipped_model_loads_with_its_contexts() {
+    let model = shipped::load_model().unwrap();
+    assert_eq!(model.family(), "cartpole-fl-ood");
+    assert_eq!((model.obs_dim(), model.action_dim()), (4, 1));
+    assert_eq!(model.test_tasks().len(), 10);
+    let size = std::fs::metadata(shipped::model_dir().join("model.safetensors"))
+        .unwrap()
+        .len();
+    assert!(size < 2 << 20, "the shipped model is {size} bytes");
+    for k in 0..10 {
+        let path = shipped::policies_dir().join(format!("{}.ctx.json", export_tasks::file_stem(k)));
+        let ctx = csp_train::ContextFile::load(&path).unwrap();
+        assert_eq!(
+            ctx.task.as_ref(),
+            Some(&model.test_tasks()[k]),
+            "{}",
+            path.display()
+        );
+        assert_eq!(ctx.run, shipped::MODEL_FROM_POLICIES);
+        let z = ctx.z.clone().expect("shipped contexts carry z");
+        let inferred = model.posterior_mean(&ctx.transitions).unwrap();
+        let err = z
+            .iter()
+            .zip(&inferred)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            err < 1e-5,
+            "{}: z {z:?}, but the model infers {inferred:?} from its transitions; {REFRESH}",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn the_shipped_policies_are_what_the_exporter_writes_now() {
+    let exports = current();
+    assert_eq!(exports.len(), 10);
+    let dir = shipped::policies_dir();
+    let mut expected = Vec::new();
+    let mut inexact = Vec::new();
+    for e in exports {
+        for (name, want) in &e.files {
+            expected.push(name.clone());
+            let path = dir.join(name);
+            let have = std::fs::read_to_string(&path)
+                .unwrap_or_else(|err| panic!("{}: {err}; {REFRESH}", path.display()));
+            if have != *want {
+                if let Err(why) = same_up_to_rounding(&have, want) {
+                    panic!("{} is stale: {why}; {REFRESH}", path.display());
+                }
+                inexact.push(name.clone());
+            }
+        }
+        let json = &e
+            .files
+            .iter()
+            .find(|(n, _)| n.ends_with(".json") && !n.ends_with(".ctx.json"));
+        Policy::from_json(&json.unwrap().1).unwrap();
+        let txt = &e.files.iter().find(|(n, _)| n.ends_with(".txt")).unwrap().1;
+        Policy::parse(txt).unwrap().compile::<f32>().unwrap();
+    }
+    let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("test-task-"))
+        .collect();
+    on_disk.sort();
+    expected.sort();
+    assert_eq!(on_disk, expected, "files in {}; {REFRESH}", dir.display());
+    if !inexact.is_empty() {
+        eprintln!("equal up to the last digits of numbers (another CPU's kernels?): {inexact:?}");
+    }
+}
+
+#[test]
+fn the_csp_export_binary_writes_the_same_files() {
+    let exe = binary("csp-export");
+    let e = &current()[3];
+    let ctx = shipped::policies_dir().join(format!("{}.ctx.json", export_tasks::file_stem(3)));
+    let out = tempfile::tempdir().unwrap();
+    for (format, _) in export_tasks::FORMATS {
+        let file = out.path().join(format!("p.{}", format.extension()));
+        let status = std::process::Command::new(&exe)
+            .arg("--task")
+            .arg(&ctx)
+            .arg("-o")
+            .arg(&file)
+            .current_dir(root())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let want = &e
+            .files
+            .iter()
+            .find(|(n, _)| {
+                n.ends_with(&format!(
+                    "{}.{}",
+                    export_tasks::file_stem(3),
+                    format.extension()
+                ))
+            })
+            .unwrap()
+            .1;
+        assert_eq!(&std::fs::read_to_string(&file).unwrap(), want, "{format:?}");
+    }
+}
+
+/// `Ok` when `a` and `b` are the same text up to numbers that agree to a relative 1e-6 (or
+/// 1e-6 absolute below 1); else the first difference.
+fn same_up_to_rounding(a: &str, b: &str) -> Result<(), String> {
+    let (ta, tb) = (tokens(a), tokens(b));
+    for (i, (x, y)) in ta.iter().zip(&tb).enumerate() {
+        let same = match (x, y) {
+            (Token::Number(p, _), Token::Number(q, _)) => {
+                (p - q).abs() <= 1e-6 * p.abs().max(q.abs()).max(1.0)
+            }
+            (Token::Text(s), Token::Text(t)) => s == t,
+            _ => false,
+        };
+        if !same {
+            return Err(format!(
+                "token {i}: `{}` on disk, `{}` now",
+                x.text(),
+                y.text()
+            ));
+        }
+    }
+    if ta.len() != tb.len() {
+        return Err(format!("{} tokens on disk, {} now", ta.len(), tb.len()));
+    }
+    Ok(())
+}
+
+#[derive(Debug)]
+enum Token {
+    Number(f64, String),
+    Text(String),
+}
+
+impl Token {
+    fn text(&self) -> &str {
+        match self {
+            Token::Number(_, s) | Token::Text(s) => s,
+        }
+    }
+}
+
+/// Numbers (`12`, `0.5`, `1.5e-7`, not the digits of a name like `x0` or `task-03`) and the
+/// text between them.
+fn tokens(s: &str) -> Vec<Token> {
+    let c: Vec<char> = s.chars().collect();
+    let mut out = Vec::new();
+    let mut text = String::new();
+    let mut i = 0;
+    while i < c.len() {
+        let name_char = |ch: char| ch.is_alphanumeric() || ch == '_' || ch == '.';
+        let starts_number = c[i].is_ascii_digit()
+            && match i.checked_sub(1).map(|k| c[k]) {
+                None => true,
+                Some(p) if name_char(p) => false,
+                // `task-03` is a name; `[-1.5` and ` -2` are numbers (the sign stays text).
+                Some('-') => !(i >= 2 && c[i - 2].is_alphanumeric()),
+                Some(_) => true,
+            };
+        if !starts_number {
+            text.push(c[i]);
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < c.len() && c[i].is_ascii_digit() {
+            i += 1;
+        }
+        if i + 1 < c.len() && c[i] == '.' && c[i + 1].is_ascii_digit() {
+            i += 1;
+            while i < c.len() && c[i].is_ascii_digit() {
+                i += 1;
+            }
+        }
+        if i < c.len() && matches!(c[i], 'e' | 'E') {
+            let mut j = i + 1;
+            if j < c.len() && matches!(c[j], '+' | '-') {
+                j += 1;
+            }
+            if j < c.len() && c[j].is_ascii_digit() {
+                i = j;
+                while i < c.len() && c[i].is_ascii_digit() {
+                    i += 1;
+                }
+            }
+        }
+        if !text.is_empty() {
+            out.push(Token::Text(std::mem::take(&mut text)));
+        }
+        let lit: String = c[start..i].iter().collect();
+        out.push(Token::Number(lit.parse().unwrap_or(f64::NAN), lit));
+    }
+    if !text.is_empty() {
+        out.push(Token::Text(text));
+    }
+    out
+}
+
+#[test]
+fn numbers_compare_up_to_rounding_and_names_do_not() {
+    assert!(same_up_to_rounding("a = 1.2345678*x0 - 3e-8", "a = 1.2345679*x0 - 4e-8").is_ok());
+    assert!(same_up_to_rounding("f0 = 1.25*x0", "f0 = 1.26*x0").is_err());
+    assert!(same_up_to_rounding("f0 = 1.25*x0", "f0 = 1.25*x1").is_err());
+    assert!(same_up_to_rounding("test-task-03 mul(x)", "test-task-04 mul(x)").is_err());
+    assert!(same_up_to_rounding("sin(x)", "cos(x)").is_err());
+    assert!(same_up_to_rounding("1.5", "1.5 ").is_err());
+}
