@@ -63,9 +63,18 @@ pub(crate) enum Instr<T> {
         bias: T,
     },
     /// `dst = bias + w*src`: a linear combination of one term.
-    Affine { dst: Reg, src: Reg, w: T, bias: T },
+    Affine {
+        dst: Reg,
+        src: Reg,
+        w: T,
+        bias: T,
+    },
     /// `dst = op(src)`.
-    Apply { op: Unary, dst: Reg, src: Reg },
+    Apply {
+        op: Unary,
+        dst: Reg,
+        src: Reg,
+    },
     /// `dst = op(bias + w*src)`.
     ApplyAffine {
         op: Unary,
@@ -83,17 +92,41 @@ pub(crate) enum Instr<T> {
         bias: T,
     },
     /// Regularized `mul`.
-    Mul { dst: Reg, a: Reg, b: Reg },
+    Mul {
+        dst: Reg,
+        a: Reg,
+        b: Reg,
+    },
     /// Regularized `div`.
-    Div { dst: Reg, a: Reg, b: Reg },
+    Div {
+        dst: Reg,
+        a: Reg,
+        b: Reg,
+    },
     /// Exact `a * b`.
-    Product { dst: Reg, a: Reg, b: Reg },
+    Product {
+        dst: Reg,
+        a: Reg,
+        b: Reg,
+    },
     /// Exact `a / b`.
-    Quotient { dst: Reg, a: Reg, b: Reg },
-    Cond { dst: Reg, a: Reg, b: Reg, c: Reg },
+    Quotient {
+        dst: Reg,
+        a: Reg,
+        b: Reg,
+    },
+    Cond {
+        dst: Reg,
+        a: Reg,
+        b: Reg,
+        c: Reg,
+    },
     /// `out[action] = transform(src)`, the output transform of [`crate::policy::output_transform`]
     /// with the action's bounds ([`OutMap`]).
-    Out { action: u32, src: Reg },
+    Out {
+        action: u32,
+        src: Reg,
+    },
     /// `out[action] = transform(bias + w*src)`.
     OutAffine {
         action: u32,
