@@ -98,7 +98,10 @@ impl Metrics {
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut lines = text.lines();
         let header = lines.next().unwrap_or_default();
-        if header != COLUMNS.join(",") {
+        // Files of earlier versions have a prefix of today's columns (new ones are appended);
+        // the missing ones read as empty cells.
+        let n = header.split(',').count();
+        if n > COLUMNS.len() || header != COLUMNS[..n].join(",") {
             bail!(
                 "{}: unexpected header (written by another version?)",
                 path.display()
@@ -106,16 +109,16 @@ impl Metrics {
         }
         let mut rows = Vec::new();
         for (k, line) in lines.enumerate() {
-            let cells: Vec<&str> = line.split(',').collect();
-            if cells.len() != COLUMNS.len() {
+            let mut cells: Vec<&str> = line.split(',').collect();
+            if cells.len() != n {
                 bail!(
-                    "{}:{}: {} cells, expected {}",
+                    "{}:{}: {} cells, expected {n}",
                     path.display(),
                     k + 2,
                     cells.len(),
-                    COLUMNS.len()
                 );
             }
+            cells.resize(COLUMNS.len(), "");
             let values = cells
                 .iter()
                 .enumerate()
@@ -166,5 +169,28 @@ mod tests {
         assert_eq!(Metrics::load(&p).unwrap(), m);
         assert_eq!(m.series("iteration", "test_return"), vec![(0.0, 187.25)]);
         assert!(m.series("iteration", "q_loss").is_empty());
+    }
+
+    #[test]
+    fn older_files_with_fewer_columns_load_and_others_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.csv");
+        let old = &COLUMNS[..COLUMNS.len() - 1];
+        let mut row = vec![""; old.len()];
+        row[0] = "3";
+        std::fs::write(&p, format!("{}\n{}\n", old.join(","), row.join(","))).unwrap();
+        let m = Metrics::load(&p).unwrap();
+        assert_eq!(m.rows[0].get("iteration"), Some(3.0));
+        assert_eq!(m.rows[0].get("best_iteration"), None);
+        std::fs::write(&p, "iteration,bogus\n1,2\n").unwrap();
+        assert!(
+            Metrics::load(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("unexpected header")
+        );
+        std::fs::write(&p, format!("{}\n1,2\n", old.join(","))).unwrap();
+        let e = Metrics::load(&p).unwrap_err().to_string();
+        assert!(e.contains("m.csv:2: 2 cells"), "{e}");
     }
 }
