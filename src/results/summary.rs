@@ -42,7 +42,7 @@ pub const EXPORT_DIR: &str = "export";
 /// `format` field of summary files.
 pub const SUMMARY_FORMAT: &str = "csp-results-summary";
 /// Version of the summary layout; older summaries are recomputed.
-pub const SUMMARY_VERSION: u32 = 1;
+pub const SUMMARY_VERSION: u32 = 2;
 
 /// How a summary is computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -117,12 +117,17 @@ pub struct RunSummary {
     pub policy: PolicyKind,
     pub setting: Setting,
     pub seed: u64,
-    /// The checkpoint evaluated (`ckpt-000060`) and its iteration.
+    /// The run's newest checkpoint (`ckpt-000060`): what makes this summary current.
     pub checkpoint: String,
+    /// Iterations the run has completed (its newest checkpoint's).
+    pub trained_iterations: usize,
+    /// The iteration of the model evaluated: the run's selected model (csp-train's
+    /// `checkpoints/BEST`, best deployed return on train tasks), or its newest checkpoint.
     pub iteration: usize,
     /// Iterations the run was configured for.
     pub iterations: usize,
-    /// Environment steps and wall-clock seconds of training up to the checkpoint.
+    /// Environment steps and wall-clock seconds of the whole training run (up to its newest
+    /// checkpoint).
     pub env_steps: f64,
     pub wall_s: f64,
     pub obs_dim: usize,
@@ -148,7 +153,7 @@ impl RunSummary {
     }
 
     pub fn finished(&self) -> bool {
-        self.iteration >= self.iterations
+        self.trained_iterations >= self.iterations
     }
 
     /// The exports that passed verification.
@@ -235,9 +240,9 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
         random_policy_return(family.as_ref(), &p.tasks.test, opts.runs_per_task, &mut rng)?;
 
     let metrics = Metrics::load(&run.dir.join("metrics.csv"))?;
-    // The row of the checkpoint's last iteration (rows are numbered from 0); a run still
-    // training may have rows past its newest checkpoint.
-    let wanted = p.iteration.saturating_sub(1) as f64;
+    // The row of the newest checkpoint's last iteration (rows are numbered from 0); a run
+    // still training may have rows past its newest checkpoint.
+    let wanted = run.iteration.saturating_sub(1) as f64;
     let last = metrics
         .rows
         .iter()
@@ -260,6 +265,7 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
         setting: p.config.setting,
         seed: p.config.seed,
         checkpoint,
+        trained_iterations: run.iteration,
         iteration: p.iteration,
         iterations: p.config.iterations,
         env_steps,
@@ -337,11 +343,12 @@ pub fn describe(s: &RunSummary) -> String {
         String::new()
     };
     format!(
-        "{} {} seed {}: iteration {}/{}, test return {:.2}, train return {:.2} (random {:.2}){exported}",
+        "{} {} seed {}: model of iteration {} (trained {}/{}), test return {:.2}, train return {:.2} (random {:.2}){exported}",
         s.family,
         policy_name(s.policy),
         s.seed,
         s.iteration,
+        s.trained_iterations,
         s.iterations,
         s.test.mean_return,
         s.train.mean_return,

@@ -424,6 +424,7 @@ mod tests {
             setting: Setting::Cpu,
             seed,
             checkpoint: "ckpt-000002".into(),
+            trained_iterations: 2,
             iteration: 2,
             iterations: 2,
             env_steps: 1000.0,

@@ -1,0 +1,8 @@
+//! Lets the root package's binaries (`csp-results --features mujoco`) and tests find the MuJoCo
+//! library when run directly (see `build-support/mujoco_rpath.rs`).
+
+include!("build-support/mujoco_rpath.rs");
+
+fn main() {
+    emit_mujoco_rpath();
+}
