@@ -25,27 +25,27 @@ pub struct GeneratedPolicy {
     dead_code,
     reason = "the benchmark calls only policy_f64 and policy_f32"
 )]
-mod cartpole_fl_ood {
-    include!("cartpole-fl-ood.rs");
+mod walker2d_params {
+    include!("walker2d-params.rs");
 }
 
-fn cartpole_fl_ood_f64(obs: &[f64], action: &mut [f64]) {
-    let obs: &[f64; cartpole_fl_ood::OBS_DIM] = obs.try_into().expect("observation length");
-    action.copy_from_slice(&cartpole_fl_ood::policy_f64(obs));
+fn walker2d_params_f64(obs: &[f64], action: &mut [f64]) {
+    let obs: &[f64; walker2d_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&walker2d_params::policy_f64(obs));
 }
 
-fn cartpole_fl_ood_f32(obs: &[f32], action: &mut [f32]) {
-    let obs: &[f32; cartpole_fl_ood::OBS_DIM] = obs.try_into().expect("observation length");
-    action.copy_from_slice(&cartpole_fl_ood::policy_f32(obs));
+fn walker2d_params_f32(obs: &[f32], action: &mut [f32]) {
+    let obs: &[f32; walker2d_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&walker2d_params::policy_f32(obs));
 }
 
 /// Every family's policy.
 pub const POLICIES: &[GeneratedPolicy] = &[GeneratedPolicy {
-    family: "cartpole-fl-ood",
-    run: "/tmp/d_sparse/cartpole-fl-ood/symbolic/seed0",
+    family: "walker2d-params",
+    run: "runs/matrix/walker2d-params/symbolic/seed0",
     test_task: 4,
-    flops: 1,
-    json: include_str!("cartpole-fl-ood.json"),
-    policy_f64: cartpole_fl_ood_f64,
-    policy_f32: cartpole_fl_ood_f32,
+    flops: 95,
+    json: include_str!("walker2d-params.json"),
+    policy_f64: walker2d_params_f64,
+    policy_f32: walker2d_params_f32,
 }];
