@@ -25,7 +25,10 @@
 //! away from it and back (the Q values keep growing after the returns saturate), so the model
 //! after the last iteration is often not the best one the run produced. Every evaluation scores
 //! the deployed policy on the train tasks; the model with the best such score is kept as
-//! `best-N` and is what a run directory resolves to for evaluation and export. The selection
+//! `best-N` and is what a run directory resolves to for evaluation and export. For the symbolic
+//! actor only models trained at the schedules' final temperature and sparsity (iteration
+//! `>= schedule_iterations`, or the last one) are eligible: before that the masks keep far
+//! more paths, and the formula would not be the short one the run is for. The selection
 //! uses only train tasks, so the test-task return it reports stays an out-of-distribution
 //! measurement. A specific checkpoint can always be named by its directory.
 

@@ -210,10 +210,8 @@ fn run(t: &mut Trainer, quiet: bool) -> Result<()> {
     if let Some(b) = &s.best {
         println!(
             "selected model (best train-task return, what `evaluate` and csp-export use for this run): \
-             after iteration {}, train return {:.2}, test return {:.2}",
-            b.iteration - 1,
-            b.train_return,
-            b.test_return
+             the model after {} iterations, train return {:.2}, test return {:.2}",
+            b.iteration, b.train_return, b.test_return
         );
     }
     Ok(())

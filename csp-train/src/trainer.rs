@@ -475,7 +475,13 @@ impl Trainer {
                 row.set("test_kept_paths", te.mean_kept_paths);
             }
         }
+        // A symbolic model is eligible once its masks trained at the schedules' final
+        // temperature and sparsity (a model from before is not yet the short formula the run
+        // is for); the last iteration always is, so every run selects a model.
+        let eligible =
+            self.agent.model.arch().is_none() || it >= self.cfg.schedule_iterations || last;
         if let Some(tr) = &train_eval
+            && eligible
             && BestModel::beaten_by(self.state.best.as_ref(), tr.mean_return)
         {
             self.state.best = Some(BestModel {

@@ -169,16 +169,18 @@ fn learns_a_trivial_contextual_task() {
         "deployed test return {last} (before training {first}) did not reach -1 (best 0)"
     );
 
-    // Model selection: the kept model is the last of the iterations with the best train-task
-    // return, and a run directory resolves to it.
+    // Model selection: the kept model is the last of the eligible iterations (trained at the
+    // schedules' final values: iteration >= 6 here) with the best train-task return, and a
+    // run directory resolves to it.
     let train: Vec<f64> = t
         .metrics()
         .rows
         .iter()
         .map(|r| r.get("train_return").unwrap())
         .collect();
-    let top = train.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let top = train[6..].iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let at = train.iter().rposition(|&v| v == top).unwrap();
+    assert!(at >= 6);
     let best = s.best.expect("a run that evaluated selects a model");
     assert_eq!((best.iteration, best.train_return), (at + 1, top));
     let test_at = t.metrics().rows[at].get("test_return").unwrap();
