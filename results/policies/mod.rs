@@ -21,10 +21,82 @@ pub struct GeneratedPolicy {
     pub policy_f32: fn(&[f32], &mut [f32]),
 }
 
-#[expect(
-    dead_code,
-    reason = "the benchmark calls only policy_f64 and policy_f32"
-)]
+#[expect(dead_code, reason = "the benchmark calls only policy_f64 and policy_f32")]
+mod cartpole_fl_ood {
+    include!("cartpole-fl-ood.rs");
+}
+
+fn cartpole_fl_ood_f64(obs: &[f64], action: &mut [f64]) {
+    let obs: &[f64; cartpole_fl_ood::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&cartpole_fl_ood::policy_f64(obs));
+}
+
+fn cartpole_fl_ood_f32(obs: &[f32], action: &mut [f32]) {
+    let obs: &[f32; cartpole_fl_ood::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&cartpole_fl_ood::policy_f32(obs));
+}
+
+#[expect(dead_code, reason = "the benchmark calls only policy_f64 and policy_f32")]
+mod cheetah_vel_ood {
+    include!("cheetah-vel-ood.rs");
+}
+
+fn cheetah_vel_ood_f64(obs: &[f64], action: &mut [f64]) {
+    let obs: &[f64; cheetah_vel_ood::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&cheetah_vel_ood::policy_f64(obs));
+}
+
+fn cheetah_vel_ood_f32(obs: &[f32], action: &mut [f32]) {
+    let obs: &[f32; cheetah_vel_ood::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&cheetah_vel_ood::policy_f32(obs));
+}
+
+#[expect(dead_code, reason = "the benchmark calls only policy_f64 and policy_f32")]
+mod hopper_params {
+    include!("hopper-params.rs");
+}
+
+fn hopper_params_f64(obs: &[f64], action: &mut [f64]) {
+    let obs: &[f64; hopper_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&hopper_params::policy_f64(obs));
+}
+
+fn hopper_params_f32(obs: &[f32], action: &mut [f32]) {
+    let obs: &[f32; hopper_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&hopper_params::policy_f32(obs));
+}
+
+#[expect(dead_code, reason = "the benchmark calls only policy_f64 and policy_f32")]
+mod invdoublependulum_params {
+    include!("invdoublependulum-params.rs");
+}
+
+fn invdoublependulum_params_f64(obs: &[f64], action: &mut [f64]) {
+    let obs: &[f64; invdoublependulum_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&invdoublependulum_params::policy_f64(obs));
+}
+
+fn invdoublependulum_params_f32(obs: &[f32], action: &mut [f32]) {
+    let obs: &[f32; invdoublependulum_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&invdoublependulum_params::policy_f32(obs));
+}
+
+#[expect(dead_code, reason = "the benchmark calls only policy_f64 and policy_f32")]
+mod lunarlander_params {
+    include!("lunarlander-params.rs");
+}
+
+fn lunarlander_params_f64(obs: &[f64], action: &mut [f64]) {
+    let obs: &[f64; lunarlander_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&lunarlander_params::policy_f64(obs));
+}
+
+fn lunarlander_params_f32(obs: &[f32], action: &mut [f32]) {
+    let obs: &[f32; lunarlander_params::OBS_DIM] = obs.try_into().expect("observation length");
+    action.copy_from_slice(&lunarlander_params::policy_f32(obs));
+}
+
+#[expect(dead_code, reason = "the benchmark calls only policy_f64 and policy_f32")]
 mod walker2d_params {
     include!("walker2d-params.rs");
 }
@@ -40,12 +112,59 @@ fn walker2d_params_f32(obs: &[f32], action: &mut [f32]) {
 }
 
 /// Every family's policy.
-pub const POLICIES: &[GeneratedPolicy] = &[GeneratedPolicy {
-    family: "walker2d-params",
-    run: "runs/matrix/walker2d-params/symbolic/seed0",
-    test_task: 4,
-    flops: 95,
-    json: include_str!("walker2d-params.json"),
-    policy_f64: walker2d_params_f64,
-    policy_f32: walker2d_params_f32,
-}];
+pub const POLICIES: &[GeneratedPolicy] = &[
+    GeneratedPolicy {
+        family: "cartpole-fl-ood",
+        run: "runs/matrix/cartpole-fl-ood/symbolic/seed0",
+        test_task: 4,
+        flops: 12,
+        json: include_str!("cartpole-fl-ood.json"),
+        policy_f64: cartpole_fl_ood_f64,
+        policy_f32: cartpole_fl_ood_f32,
+    },
+    GeneratedPolicy {
+        family: "cheetah-vel-ood",
+        run: "runs/matrix/cheetah-vel-ood/symbolic/seed0",
+        test_task: 7,
+        flops: 142,
+        json: include_str!("cheetah-vel-ood.json"),
+        policy_f64: cheetah_vel_ood_f64,
+        policy_f32: cheetah_vel_ood_f32,
+    },
+    GeneratedPolicy {
+        family: "hopper-params",
+        run: "runs/matrix/hopper-params/symbolic/seed0",
+        test_task: 4,
+        flops: 79,
+        json: include_str!("hopper-params.json"),
+        policy_f64: hopper_params_f64,
+        policy_f32: hopper_params_f32,
+    },
+    GeneratedPolicy {
+        family: "invdoublependulum-params",
+        run: "runs/matrix/invdoublependulum-params/symbolic/seed0",
+        test_task: 4,
+        flops: 9,
+        json: include_str!("invdoublependulum-params.json"),
+        policy_f64: invdoublependulum_params_f64,
+        policy_f32: invdoublependulum_params_f32,
+    },
+    GeneratedPolicy {
+        family: "lunarlander-params",
+        run: "runs/matrix/lunarlander-params/symbolic/seed0",
+        test_task: 4,
+        flops: 41,
+        json: include_str!("lunarlander-params.json"),
+        policy_f64: lunarlander_params_f64,
+        policy_f32: lunarlander_params_f32,
+    },
+    GeneratedPolicy {
+        family: "walker2d-params",
+        run: "runs/matrix/walker2d-params/symbolic/seed0",
+        test_task: 4,
+        flops: 95,
+        json: include_str!("walker2d-params.json"),
+        policy_f64: walker2d_params_f64,
+        policy_f32: walker2d_params_f32,
+    },
+];
