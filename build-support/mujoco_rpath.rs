@@ -9,13 +9,16 @@
 // library, a user's own install included. `cargo::rustc-link-arg` reaches only the package
 // whose build script prints it, hence one call per crate.
 
-/// Prints the rpath link argument when this package is built with its `mujoco` feature.
+/// Prints the rpath link argument on unix whenever `MUJOCO_DYNAMIC_LINK_DIR` is set, with or
+/// without this package's own `mujoco` feature: features unify across a workspace build, so a
+/// package can link libmujoco through a dependency's feature (`cargo test --workspace
+/// --features csp-envs/mujoco` links it into the root package's tests). An rpath to a
+/// directory a binary does not need costs nothing.
 fn emit_mujoco_rpath() {
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
-    let mujoco = std::env::var_os("CARGO_FEATURE_MUJOCO").is_some();
     let unix = std::env::var("CARGO_CFG_TARGET_FAMILY").is_ok_and(|f| f == "unix");
-    if let (true, true, Ok(dir)) = (mujoco, unix, std::env::var("MUJOCO_DYNAMIC_LINK_DIR")) {
+    if let (true, Ok(dir)) = (unix, std::env::var("MUJOCO_DYNAMIC_LINK_DIR")) {
         println!("cargo::rustc-link-arg=-Wl,-rpath,{dir}");
     }
 }
