@@ -27,8 +27,9 @@
 //! the deployed policy on the train tasks; the model with the best such score is kept as
 //! `best-N` and is what a run directory resolves to for evaluation and export. For the symbolic
 //! actor only models trained at the schedules' final temperature and sparsity (iteration
-//! `>= schedule_iterations`, or the last one) are eligible: before that the masks keep far
-//! more paths, and the formula would not be the short one the run is for. The selection
+//! `>= schedule_iterations`) are eligible: before that the masks keep far more paths, and the
+//! formula would not be the short one the run is for. A run shorter than that has no `BEST`,
+//! and its directory stands for its newest checkpoint. The selection
 //! uses only train tasks, so the test-task return it reports stays an out-of-distribution
 //! measurement. A specific checkpoint can always be named by its directory.
 

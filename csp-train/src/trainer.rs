@@ -477,9 +477,10 @@ impl Trainer {
         }
         // A symbolic model is eligible once its masks trained at the schedules' final
         // temperature and sparsity (a model from before is not yet the short formula the run
-        // is for); the last iteration always is, so every run selects a model.
-        let eligible =
-            self.agent.model.arch().is_none() || it >= self.cfg.schedule_iterations || last;
+        // is for). A run that ends before that selects nothing: its directory then stands for
+        // its newest checkpoint. Eligibility depends on the iteration and the configuration
+        // only, so a stopped and resumed run selects exactly what an uninterrupted one does.
+        let eligible = self.agent.model.arch().is_none() || it >= self.cfg.schedule_iterations;
         if let Some(tr) = &train_eval
             && eligible
             && BestModel::beaten_by(self.state.best.as_ref(), tr.mean_return)
