@@ -12,8 +12,8 @@
 //!      next ones (written once, at compile time), so `x3` or `0.5` as an operand costs no
 //!      instruction; `1*e + 0` is the register of `e` and `id(e)` is `e`.
 //!    - *Fusion.* A linear combination read by a one-argument operator or by an output is
-//!      computed by that instruction ([`Instr::ApplyLin`], [`Instr::OutAffine`], ...): one
-//!      dispatch and one register round trip less per operator.
+//!      computed by that instruction (`Instr::ApplyLin`, `Instr::OutAffine`, ... in
+//!      `program.rs`): one dispatch and one register round trip less per operator.
 //! 2. **Scheduling.** Nodes are ordered by level (leaves are level 0, a node is one above its
 //!    deepest operand), stably, across all actions. A single state is otherwise a few chains of
 //!    dependent transcendental calls, evaluated one after the other; side by side on the tape,
