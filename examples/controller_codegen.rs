@@ -56,13 +56,7 @@ fn main() -> Result<()> {
 
     let family = csp_envs::family("cartpole-fl-ood")?;
     let mut plant = family.make_env()?;
-    let task = csp_envs::Task(
-        twin.meta
-            .task
-            .iter()
-            .map(|(k, v)| (k.clone(), serde_json::Value::from(*v)))
-            .collect(),
-    );
+    let task = csp::closed_loop::task_of(&twin.meta);
     plant.set_task(&task)?;
     let horizon = plant.spec().horizon;
     println!(
@@ -96,14 +90,13 @@ fn main() -> Result<()> {
         total += ret;
         println!("episode {episode}: return {ret:.1} ({steps} steps)");
     }
-    latencies_ns.sort_by(f64::total_cmp);
-    let pct = |p: f64| latencies_ns[((latencies_ns.len() - 1) as f64 * p).round() as usize];
+    let (median, p99) = csp::closed_loop::median_and_p99(&mut latencies_ns);
     println!(
         "mean return {:.1} over {} episodes; policy latency median {:.0} ns, p99 {:.0} ns ({} calls)",
         total / args.episodes.max(1) as f64,
         args.episodes,
-        pct(0.5),
-        pct(0.99),
+        median,
+        p99,
         latencies_ns.len()
     );
     println!("largest difference from csp-runtime on the JSON twin: {max_diff:e}");

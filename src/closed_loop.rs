@@ -73,3 +73,39 @@ pub fn mean_return(
         .sum();
     Ok(total / episodes as f64)
 }
+
+/// The task a policy was exported for, from its metadata (`task NAME: V` lines, the JSON
+/// `task` field): what the examples' simulated plant runs.
+pub fn task_of(meta: &csp_runtime::Metadata) -> Task {
+    Task(
+        meta.task
+            .iter()
+            .map(|(k, v)| (k.clone(), serde_json::Value::from(*v)))
+            .collect(),
+    )
+}
+
+/// Median and 99th percentile of per-call latencies (sorts `ns`; `(NaN, NaN)` when empty).
+pub fn median_and_p99(ns: &mut [f64]) -> (f64, f64) {
+    if ns.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    ns.sort_by(f64::total_cmp);
+    let at = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize];
+    (at(0.5), at(0.99))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_of_a_known_list_and_the_task_of_a_policy() {
+        let mut ns: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        assert_eq!(median_and_p99(&mut ns), (51.0, 99.0));
+        assert!(median_and_p99(&mut []).0.is_nan());
+        let p = csp_runtime::Policy::parse("version: 1\nobs x0\ntask length: 0.5\na0 = tanh(x0)\n")
+            .unwrap();
+        assert_eq!(task_of(&p.meta).0["length"], serde_json::json!(0.5));
+    }
+}
