@@ -17,25 +17,14 @@ use rand_chacha::ChaCha8Rng;
 
 /// Cart-pole, CPU setting, shrunk to seconds; a sparse selector after four iterations.
 fn tiny_sparse_config() -> TrainConfig {
-    let mut c = family_defaults("cartpole-fl-ood", Setting::Cpu).unwrap();
+    let mut c = family_defaults("cartpole-fl-ood", Setting::Cpu)
+        .unwrap()
+        .shrunk_for_tests();
     c.iterations = 4;
-    c.initial_steps = 100;
-    c.prior_steps = 50;
-    c.posterior_steps = 50;
-    c.tasks_per_iteration = 2;
     c.train_steps_per_iteration = 100;
-    c.meta_batch = 4;
-    c.batch_size = 32;
-    c.context_size = 16;
-    c.critic_hidden = vec![32, 32];
-    c.encoder_hidden = vec![32, 32];
-    c.generator_hidden = vec![16, 16];
-    c.std_hidden = vec![16, 16];
     c.learning_rate = 0.003;
     c.schedule_iterations = 1;
     c.l0_target_ratio = 0.3;
-    c.eval_runs = 1;
-    c.eval_train_tasks = 2;
     c
 }
 

@@ -354,6 +354,30 @@ fn apply_cpu_setting(c: &mut TrainConfig) {
 }
 
 impl TrainConfig {
+    /// This configuration shrunk to run in seconds (two iterations of 20 gradient steps, tiny
+    /// networks and buffers): what the test suites and smoke runs train, one definition for
+    /// every crate's tests. Method and loss weights are unchanged.
+    pub fn shrunk_for_tests(mut self) -> TrainConfig {
+        self.iterations = 2;
+        self.initial_steps = 100;
+        self.prior_steps = 50;
+        self.posterior_steps = 50;
+        self.tasks_per_iteration = 2;
+        self.train_steps_per_iteration = 20;
+        self.meta_batch = 4;
+        self.batch_size = 32;
+        self.context_size = 16;
+        self.critic_hidden = vec![32, 32];
+        self.encoder_hidden = vec![32, 32];
+        self.generator_hidden = vec![16, 16];
+        self.std_hidden = vec![16, 16];
+        self.mlp_hidden = vec![32, 32];
+        self.schedule_iterations = 2;
+        self.eval_runs = 1;
+        self.eval_train_tasks = 2;
+        self
+    }
+
     /// Checks ranges and combinations; the message names the field.
     pub fn validate(&self) -> Result<()> {
         let positive = [

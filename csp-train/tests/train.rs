@@ -96,25 +96,8 @@ impl TaskFamily for TargetFamily {
 }
 
 /// Small networks and short schedules: a run of seconds in the dev profile.
-fn tiny(mut c: TrainConfig) -> TrainConfig {
-    c.iterations = 2;
-    c.initial_steps = 100;
-    c.prior_steps = 50;
-    c.posterior_steps = 50;
-    c.tasks_per_iteration = 2;
-    c.train_steps_per_iteration = 20;
-    c.meta_batch = 4;
-    c.batch_size = 32;
-    c.context_size = 16;
-    c.critic_hidden = vec![32, 32];
-    c.encoder_hidden = vec![32, 32];
-    c.generator_hidden = vec![16, 16];
-    c.std_hidden = vec![16, 16];
-    c.mlp_hidden = vec![32, 32];
-    c.schedule_iterations = 2;
-    c.eval_runs = 1;
-    c.eval_train_tasks = 2;
-    c
+fn tiny(c: TrainConfig) -> TrainConfig {
+    c.shrunk_for_tests()
 }
 
 fn target_config() -> TrainConfig {
