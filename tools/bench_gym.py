@@ -64,24 +64,59 @@ def action_table(env, discrete):
     ]
 
 
+def time_engine_inside(env):
+    """For a MuJoCo environment, makes `env` add the seconds spent in `mj_step` to the returned
+    one-element list; None for the others.
+
+    Gymnasium's `MujocoEnv._step_mujoco_simulation` writes `ctrl`, calls `mujoco.mj_step(model,
+    data, nstep=frame_skip)` and then `mj_rnePostConstraint`; the replacement does exactly the
+    same with a clock around `mj_step`. That time is the floor of any environment built on the
+    same libmujoco with the same model and frame skip (csp-envs performs those very calls), so
+    gym_us / engine_us is the largest speed-up over Gymnasium that such an environment can reach.
+    """
+    u = env.unwrapped
+    if not hasattr(u, "_step_mujoco_simulation"):
+        return None
+    import mujoco
+
+    spent = [0.0]
+
+    def stepped(ctrl, n_frames):
+        u.data.ctrl[:] = ctrl
+        start = time.perf_counter()
+        mujoco.mj_step(u.model, u.data, nstep=n_frames)
+        spent[0] += time.perf_counter() - start
+        mujoco.mj_rnePostConstraint(u.model, u.data)
+
+    u._step_mujoco_simulation = stepped
+    return spent
+
+
 def time_gym(gym_id, kwargs, discrete, round_ms, rounds):
+    """Median microseconds per `env.step` and, for MuJoCo, median microseconds of it inside
+    `mj_step` (else None)."""
     env = gym.make(gym_id, **kwargs)
     table = action_table(env, discrete)
+    engine = time_engine_inside(env)
 
     def run(steps):
         env.reset(seed=0)
+        if engine is not None:
+            engine[0] = 0.0
         start = time.perf_counter()
         for t in range(steps):
             _, _, terminated, truncated, _ = env.step(table[t % PERIOD])
             if terminated or truncated:
                 env.reset()
-        return (time.perf_counter() - start) * 1e6 / steps
+        total = (time.perf_counter() - start) * 1e6 / steps
+        return total, (engine[0] * 1e6 / steps if engine is not None else None)
 
-    us = run(PERIOD)  # calibration and warm-up
+    us, _ = run(PERIOD)  # calibration and warm-up
     steps = max(PERIOD, int(round_ms * 1e3 / us))
     times = [run(steps) for _ in range(rounds)]
     env.close()
-    return statistics.median(times)
+    inside = None if engine is None else statistics.median(e for _, e in times)
+    return statistics.median(t for t, _ in times), inside
 
 
 def parse_rust(text):
@@ -144,30 +179,38 @@ def main():
         if args.families and name not in args.families:
             continue
         label = gym_id + (" continuous" if kwargs.get("continuous") else "")
-        gs, rs = [], []
+        gs, es, rs = [], [], []
         for _ in range(1 if saved else args.repeat):
             r = saved.get(name) if saved else run_rust(args, binary, [name]).get(name)
             try:
-                g = time_gym(gym_id, kwargs, discrete, args.round_ms, args.rounds)
+                g, e = time_gym(gym_id, kwargs, discrete, args.round_ms, args.rounds)
             except Exception as e:  # a missing optional package (box2d, mujoco)
                 gs = f"unavailable: {e}"
                 break
             gs.append(g)
+            if e is not None:
+                es.append(e)
             if r is not None:
                 rs.append(r)
-        rows.append((name, label, gs, rs, goal))
-    print(f"{'family':26} {'gymnasium env':26} {'gym us/step':>11} {'rust us/step':>12} {'ratio':>8} {'goal':>6}")
-    for name, label, gs, rs, goal in rows:
+        rows.append((name, label, gs, es, rs, goal))
+    print(
+        f"{'family':26} {'gymnasium env':26} {'gym us/step':>11} {'rust us/step':>12} {'ratio':>8} {'goal':>6}"
+        f"      {'mj_step us':>10} {'ratio cap':>9}"
+    )
+    for name, label, gs, es, rs, goal in rows:
         if isinstance(gs, str):
             print(f"{name:26} {label:26} {gs}")
-        elif not rs:
-            print(f"{name:26} {label:26} {statistics.median(gs):11.3f} {'not built':>12}")
+            continue
+        # MuJoCo only: Gymnasium's time inside mj_step, and gym/that (the best ratio possible).
+        engine = f"{statistics.median(es):10.3f} {statistics.median(g / e for g, e in zip(gs, es)):8.1f}x" if es else ""
+        if not rs:
+            print(f"{name:26} {label:26} {statistics.median(gs):11.3f} {'not built':>12} {'':>23} {engine}")
         else:
             ratio = statistics.median(g / r for g, r in zip(gs, rs))
             met = "met" if ratio >= goal else "MISSED"
             print(
                 f"{name:26} {label:26} {statistics.median(gs):11.3f} {statistics.median(rs):12.4f} "
-                f"{ratio:7.1f}x {goal:5.0f}x {met}"
+                f"{ratio:7.1f}x {goal:5.0f}x {met:6} {engine}"
             )
 
 

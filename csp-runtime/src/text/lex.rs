@@ -5,7 +5,7 @@
 //! of an error is computed from the length of the rest where it happened.
 
 use nom::Parser;
-use nom::bytes::complete::{take_while, take_while1};
+use nom::bytes::complete::{take_while, take_while_m_n};
 use nom::character::complete::digit1;
 #[cfg(test)]
 use nom::character::complete::{char, one_of};
@@ -58,38 +58,89 @@ fn is_number(run: &str) -> bool {
 }
 
 /// The value of `run` if it is exactly one number of the grammar (`None` if not), on the hot
-/// path of the formula parser: Rust's `f64` parser accepts a superset of the grammar on runs
-/// (which start with a digit or `.` and hold no sign but after an exponent letter): also
-/// `.5`, `1.` and `1.e5`, refused here. Equivalent to [`is_number`] then `parse` (tested).
+/// path of the formula parser. Equivalent to [`is_number`] then `parse` (tested, also on
+/// random runs).
+///
+/// One pass reads `DIGITS [ "." DIGITS ]` into an integer mantissa and a decimal exponent.
+/// When both are small (mantissa below 2^53, at most 22 fractional digits) the value is
+/// `mantissa / 10^k` in one IEEE division of two exactly represented numbers, which is
+/// correctly rounded (Clinger's fast path), so it equals Rust's parser bit for bit; that is
+/// every number the printer writes for typical weights. Anything else (an exponent, many
+/// digits) is checked against the grammar and handed to Rust's `f64` parser, which accepts a
+/// superset of it on runs (also `.5`, `1.` and `1.e5`, refused here).
 pub(super) fn number_value(run: &str) -> Option<f64> {
     let b = run.as_bytes();
+    let mut mantissa: u64 = 0;
+    let mut i = 0;
+    while i < b.len() && b[i].is_ascii_digit() && mantissa < (1 << 53) {
+        mantissa = mantissa * 10 + u64::from(b[i] - b'0');
+        i += 1;
+    }
+    if i == 0 {
+        return None;
+    }
+    let mut fraction_digits = 0;
+    if i < b.len() && b[i] == b'.' {
+        if !b.get(i + 1).is_some_and(u8::is_ascii_digit) {
+            return None; // `1.` or `1.e5`
+        }
+        let start = i + 1;
+        i = start;
+        while i < b.len() && b[i].is_ascii_digit() && mantissa < (1 << 53) {
+            mantissa = mantissa * 10 + u64::from(b[i] - b'0');
+            i += 1;
+        }
+        fraction_digits = i - start;
+    }
+    if i == b.len() && mantissa < (1 << 53) && fraction_digits <= 22 {
+        // Both operands are exact f64 values (integers below 2^53, powers of ten up to 1e22).
+        return Some(mantissa as f64 / POWERS_OF_TEN[fraction_digits]);
+    }
     let dot_ok = |i: usize| {
         i > 0 && b[i - 1].is_ascii_digit() && b.get(i + 1).is_some_and(u8::is_ascii_digit)
     };
-    if !b.first().is_some_and(u8::is_ascii_digit)
-        || b.iter().enumerate().any(|(i, &c)| c == b'.' && !dot_ok(i))
-    {
+    if b.iter().enumerate().any(|(i, &c)| c == b'.' && !dot_ok(i)) {
         return None;
     }
     run.parse().ok()
 }
 
+/// `10^k` for `k` in `0..=22`, all exactly representable in f64.
+const POWERS_OF_TEN: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The longest prefix of `s` whose bytes satisfy `first` (its first byte) and `rest` (the
+/// others), if not empty, and what follows it. Scanned as bytes with nom (the predicates only
+/// accept ASCII, so the split is always on a character boundary): the `&str` combinators
+/// decode UTF-8 character by character, which made scanning names a tenth of parsing time.
+fn ascii_token<'a>(
+    s: &'a str,
+    first: impl Fn(u8) -> bool,
+    rest: impl Fn(u8) -> bool,
+) -> Option<(&'a str, &'a str)> {
+    let r: nom::IResult<&[u8], &[u8], nom::error::Error<&[u8]>> =
+        recognize((take_while_m_n(1, 1, first), take_while(rest))).parse(s.as_bytes());
+    let (_, token) = r.ok()?;
+    let (token, rest) = s.split_at(token.len());
+    Some((rest, token))
+}
+
 /// An identifier `[A-Za-z_][A-Za-z0-9_]*`: a function, variable or statement keyword.
 pub(super) fn ident(s: &str) -> Option<(&str, &str)> {
-    let r: NomResult<'_, &str> = recognize((
-        take_while1(|c: char| c.is_ascii_alphabetic() || c == '_'),
-        take_while(|c: char| c.is_ascii_alphanumeric() || c == '_'),
-    ))
-    .parse(s);
-    r.ok()
+    ascii_token(
+        s,
+        |b| b.is_ascii_alphabetic() || b == b'_',
+        |b| b.is_ascii_alphanumeric() || b == b'_',
+    )
 }
 
 /// A name token of the metadata: `[A-Za-z0-9_.-]+` (validity is checked separately, so the
 /// error can quote the whole name).
 pub(super) fn name(s: &str) -> Option<(&str, &str)> {
-    let r: NomResult<'_, &str> =
-        take_while1(|c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-')).parse(s);
-    r.ok()
+    let name_byte = |b: u8| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'.' | b'-');
+    ascii_token(s, name_byte, name_byte)
 }
 
 /// `DIGITS` as a `u64`, if `s` starts with a digit; `None` inside means the value overflows.
@@ -136,6 +187,37 @@ mod tests {
                 assert_eq!(number_value(run).is_some(), is_number(run), "{run}");
             }
             runs = longer;
+        }
+    }
+
+    #[test]
+    fn the_fast_path_rounds_like_rusts_parser() {
+        // Decimals of 1 to 24 digits with the point anywhere, around the fast path's limits
+        // (2^53, 22 fractional digits); a simple LCG keeps the test deterministic.
+        let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            state >> 33
+        };
+        for _ in 0..20_000 {
+            let len = 1 + (next() % 24) as usize;
+            let digits: alloc::string::String = (0..len)
+                .map(|_| char::from(b'0' + (next() % 10) as u8))
+                .collect();
+            let point = (next() % len as u64) as usize;
+            let run = if point == 0 {
+                digits.clone()
+            } else {
+                alloc::format!("{}.{}", &digits[..point], &digits[point..])
+            };
+            let expected: f64 = run.parse().unwrap();
+            assert_eq!(
+                number_value(&run).map(f64::to_bits),
+                Some(expected.to_bits()),
+                "{run}"
+            );
         }
     }
 
