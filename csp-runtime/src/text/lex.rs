@@ -115,11 +115,11 @@ const POWERS_OF_TEN: [f64; 23] = [
 /// others), if not empty, and what follows it. Scanned as bytes with nom (the predicates only
 /// accept ASCII, so the split is always on a character boundary): the `&str` combinators
 /// decode UTF-8 character by character, which made scanning names a tenth of parsing time.
-fn ascii_token<'a>(
-    s: &'a str,
+fn ascii_token(
+    s: &str,
     first: impl Fn(u8) -> bool,
     rest: impl Fn(u8) -> bool,
-) -> Option<(&'a str, &'a str)> {
+) -> Option<(&str, &str)> {
     let r: nom::IResult<&[u8], &[u8], nom::error::Error<&[u8]>> =
         recognize((take_while_m_n(1, 1, first), take_while(rest))).parse(s.as_bytes());
     let (_, token) = r.ok()?;
