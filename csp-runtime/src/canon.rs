@@ -186,6 +186,16 @@ impl LinearBuilder {
         }
     }
 
+    /// Adds `w*e` (or `-w*e`): the same as adding the one-term combination
+    /// `Expr::Linear { terms: vec![(w, e)], bias: 0.0 }`, without allocating it. The text
+    /// parser adds most weighted terms this way. (That `add` would also add `±0.0` to the bias,
+    /// which changes no value the bias can hold: it starts at `+0.0`, and a sum is `-0.0` only
+    /// when both operands are.)
+    pub fn add_term(&mut self, w: f64, e: Expr, negative: bool) {
+        let s = if negative { -1.0 } else { 1.0 };
+        self.terms.push((s * w, e));
+    }
+
     /// The canonical expression of the sum.
     pub fn finish(self) -> Expr {
         normalize(self.terms, self.bias)

@@ -5,19 +5,24 @@
 //! of an error is computed from the length of the rest where it happened.
 
 use nom::Parser;
-use nom::bytes::complete::{take_while, take_while_m_n};
+use nom::bytes::complete::take_while;
 use nom::character::complete::digit1;
 #[cfg(test)]
 use nom::character::complete::{char, one_of};
-use nom::combinator::recognize;
 #[cfg(test)]
-use nom::combinator::{all_consuming, opt};
+use nom::combinator::{all_consuming, opt, recognize};
 
 type NomResult<'a, O> = nom::IResult<&'a str, O, nom::error::Error<&'a str>>;
 
-/// Skips spaces and tabs.
+/// Skips spaces and tabs. Scanned as bytes: it runs before every token, and the `char`
+/// pattern of `trim_start_matches` decodes UTF-8 first (both are ASCII, so the split is always
+/// on a character boundary). Most tokens follow no blank at all: that case returns `s` itself.
 pub(super) fn ws(s: &str) -> &str {
-    s.trim_start_matches([' ', '\t'])
+    match s.as_bytes().iter().position(|&b| b != b' ' && b != b'\t') {
+        Some(0) => s,
+        Some(blanks) => &s[blanks..],
+        None => &s[s.len()..],
+    }
 }
 
 /// `DIGITS [ "." DIGITS ] [ ("e" | "E") [ "+" | "-" ] DIGITS ]`: the grammar's definition of a
@@ -42,13 +47,37 @@ pub(super) fn number_run(s: &str) -> (&str, &str) {
         let b = bytes[end];
         let sign_after_exponent =
             (b == b'+' || b == b'-') && end > 0 && matches!(bytes[end - 1], b'e' | b'E');
-        if b.is_ascii_alphanumeric() || b == b'_' || b == b'.' || sign_after_exponent {
+        if continues_run(b) || sign_after_exponent {
             end += 1;
         } else {
             break;
         }
     }
     (&s[..end], &s[end..])
+}
+
+/// Whether `b` continues a number run whatever comes before it (a sign only does after an
+/// exponent letter).
+fn continues_run(b: u8) -> bool {
+    b.is_ascii_alphanumeric() || b == b'_' || b == b'.'
+}
+
+/// The number at the start of `s` (which starts with a digit or `.`): its run (see
+/// [`number_run`]), the run's value if it is a number (see [`number_value`]), and the rest.
+///
+/// A number the exact fast path reads, not followed by anything that continues a run, is
+/// the whole run: then the run is not scanned a second time, which is what most numbers of a
+/// policy get.
+#[inline]
+pub(super) fn number(s: &str) -> (&str, Option<f64>, &str) {
+    if let Some((value, len)) = exact_decimal(s.as_bytes())
+        && !s.as_bytes().get(len).copied().is_some_and(continues_run)
+    {
+        let (run, rest) = s.split_at(len);
+        return (run, Some(value), rest);
+    }
+    let (run, rest) = number_run(s);
+    (run, number_value(run), rest)
 }
 
 /// Whether `run` is exactly one number of the grammar.
@@ -61,40 +90,18 @@ fn is_number(run: &str) -> bool {
 /// path of the formula parser. Equivalent to [`is_number`] then `parse` (tested, also on
 /// random runs).
 ///
-/// One pass reads `DIGITS [ "." DIGITS ]` into an integer mantissa and a decimal exponent.
-/// When both are small (mantissa below 2^53, at most 22 fractional digits) the value is
-/// `mantissa / 10^k` in one IEEE division of two exactly represented numbers, which is
-/// correctly rounded (Clinger's fast path), so it equals Rust's parser bit for bit; that is
-/// every number the printer writes for typical weights. Anything else (an exponent, many
+/// The common case is read in one pass by [`exact_decimal`]. Anything else (an exponent, many
 /// digits) is checked against the grammar and handed to Rust's `f64` parser, which accepts a
 /// superset of it on runs (also `.5`, `1.` and `1.e5`, refused here).
 pub(super) fn number_value(run: &str) -> Option<f64> {
     let b = run.as_bytes();
-    let mut mantissa: u64 = 0;
-    let mut i = 0;
-    while i < b.len() && b[i].is_ascii_digit() && mantissa < (1 << 53) {
-        mantissa = mantissa * 10 + u64::from(b[i] - b'0');
-        i += 1;
+    if let Some((value, len)) = exact_decimal(b)
+        && len == b.len()
+    {
+        return Some(value);
     }
-    if i == 0 {
-        return None;
-    }
-    let mut fraction_digits = 0;
-    if i < b.len() && b[i] == b'.' {
-        if !b.get(i + 1).is_some_and(u8::is_ascii_digit) {
-            return None; // `1.` or `1.e5`
-        }
-        let start = i + 1;
-        i = start;
-        while i < b.len() && b[i].is_ascii_digit() && mantissa < (1 << 53) {
-            mantissa = mantissa * 10 + u64::from(b[i] - b'0');
-            i += 1;
-        }
-        fraction_digits = i - start;
-    }
-    if i == b.len() && mantissa < (1 << 53) && fraction_digits <= 22 {
-        // Both operands are exact f64 values (integers below 2^53, powers of ten up to 1e22).
-        return Some(mantissa as f64 / POWERS_OF_TEN[fraction_digits]);
+    if !b.first().is_some_and(u8::is_ascii_digit) {
+        return None; // `.5`, or a sign Rust's parser would take
     }
     let dot_ok = |i: usize| {
         i > 0 && b[i - 1].is_ascii_digit() && b.get(i + 1).is_some_and(u8::is_ascii_digit)
@@ -105,6 +112,44 @@ pub(super) fn number_value(run: &str) -> Option<f64> {
     run.parse().ok()
 }
 
+/// The value and length of `DIGITS [ "." DIGITS ]` at the start of `b`, when this fast path
+/// computes it; `None` if `b` does not start with a digit or the value is out of its reach.
+///
+/// One pass reads the digits into an integer mantissa and a decimal exponent. When both are
+/// small (mantissa below 2^53, at most 22 fractional digits) the value is `mantissa / 10^k` in
+/// one IEEE division of two exactly represented numbers, which is correctly rounded
+/// (Clinger's fast path), so it equals Rust's parser bit for bit; that is every number the
+/// printer writes for typical weights. A `.` not followed by a digit is not read (`1.` is
+/// `1` and a rest `.`).
+#[inline]
+fn exact_decimal(b: &[u8]) -> Option<(f64, usize)> {
+    let mut mantissa: u64 = 0;
+    let mut i = 0;
+    while i < b.len() && b[i].is_ascii_digit() && mantissa < (1 << 53) {
+        mantissa = mantissa * 10 + u64::from(b[i] - b'0');
+        i += 1;
+    }
+    if i == 0 {
+        return None;
+    }
+    let mut fraction_digits = 0;
+    if i < b.len() && b[i] == b'.' && b.get(i + 1).is_some_and(u8::is_ascii_digit) {
+        let start = i + 1;
+        i = start;
+        while i < b.len() && b[i].is_ascii_digit() && mantissa < (1 << 53) {
+            mantissa = mantissa * 10 + u64::from(b[i] - b'0');
+            i += 1;
+        }
+        fraction_digits = i - start;
+    }
+    if mantissa < (1 << 53) && fraction_digits <= 22 {
+        // Both operands are exact f64 values (integers below 2^53, powers of ten up to 1e22).
+        Some((mantissa as f64 / POWERS_OF_TEN[fraction_digits], i))
+    } else {
+        None
+    }
+}
+
 /// `10^k` for `k` in `0..=22`, all exactly representable in f64.
 const POWERS_OF_TEN: [f64; 23] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
@@ -112,16 +157,21 @@ const POWERS_OF_TEN: [f64; 23] = [
 ];
 
 /// The longest prefix of `s` whose bytes satisfy `first` (its first byte) and `rest` (the
-/// others), if not empty, and what follows it. Scanned as bytes with nom (the predicates only
-/// accept ASCII, so the split is always on a character boundary): the `&str` combinators
-/// decode UTF-8 character by character, which made scanning names a tenth of parsing time.
+/// others), if not empty, and what follows it; `first` must imply `rest`. Scanned as bytes with
+/// nom (the predicates only accept ASCII, so the split is always on a character boundary): the
+/// `&str` combinators decode UTF-8 character by character, which made scanning names a tenth
+/// of parsing time. The first byte is checked before nom runs: callers probe for a name where
+/// a number or a bracket is as likely.
 fn ascii_token(
     s: &str,
     first: impl Fn(u8) -> bool,
     rest: impl Fn(u8) -> bool,
 ) -> Option<(&str, &str)> {
+    if !s.as_bytes().first().is_some_and(|&b| first(b)) {
+        return None;
+    }
     let r: nom::IResult<&[u8], &[u8], nom::error::Error<&[u8]>> =
-        recognize((take_while_m_n(1, 1, first), take_while(rest))).parse(s.as_bytes());
+        take_while(rest).parse(s.as_bytes());
     let (_, token) = r.ok()?;
     let (token, rest) = s.split_at(token.len());
     Some((rest, token))
@@ -141,6 +191,27 @@ pub(super) fn ident(s: &str) -> Option<(&str, &str)> {
 pub(super) fn name(s: &str) -> Option<(&str, &str)> {
     let name_byte = |b: u8| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'.' | b'-');
     ascii_token(s, name_byte, name_byte)
+}
+
+/// The index of a numbered name `PREFIX DIGITS` (`x3`, `a0`): `None` if `word` is not one,
+/// `Some(None)` if the index overflows `usize`. A fold over the digits rather than
+/// `str::parse`, which costs several times more on these short names (every variable of a
+/// formula is one).
+pub(super) fn numbered_index(word: &str, prefix: u8) -> Option<Option<usize>> {
+    let digits = word.as_bytes().strip_prefix(&[prefix])?;
+    if digits.is_empty() {
+        return None;
+    }
+    let mut index = Some(0usize);
+    for &b in digits {
+        if !b.is_ascii_digit() {
+            return None;
+        }
+        index = index
+            .and_then(|i| i.checked_mul(10))
+            .and_then(|i| i.checked_add(usize::from(b - b'0')));
+    }
+    Some(index)
 }
 
 /// `DIGITS` as a `u64`, if `s` starts with a digit; `None` inside means the value overflows.
@@ -230,11 +301,50 @@ mod tests {
     }
 
     #[test]
+    fn the_one_pass_number_is_the_run_and_its_value() {
+        // Every start of a number (a digit or `.`, then up to 4 characters of the number
+        // alphabet) followed by what can end a run.
+        let alphabet = ['0', '7', '.', 'e', 'E', '+', '-', 'x', '_'];
+        let mut heads: alloc::vec::Vec<alloc::string::String> = [
+            "0",
+            "7",
+            ".",
+            "9007199254740993",
+            "1.2345678901234567890123",
+        ]
+        .iter()
+        .map(|h| alloc::string::String::from(*h))
+        .collect();
+        for _ in 0..4 {
+            let longer: alloc::vec::Vec<_> = heads
+                .iter()
+                .flat_map(|h| alphabet.iter().map(move |c| alloc::format!("{h}{c}")))
+                .collect();
+            heads.extend(longer);
+        }
+        for head in &heads {
+            for tail in ["", ")", " +x0", "*x1", ",", "]"] {
+                let s = alloc::format!("{head}{tail}");
+                let (run, rest) = number_run(&s);
+                let value = number_value(run).map(f64::to_bits);
+                let (r, v, after) = number(&s);
+                assert_eq!((r, v.map(f64::to_bits), after), (run, value, rest), "{s}");
+            }
+        }
+    }
+
+    #[test]
     fn identifiers_and_names() {
         assert_eq!(ident("sin(x)"), Some(("(x)", "sin")));
         assert_eq!(ident("x12+1"), Some(("+1", "x12")));
         assert_eq!(ident("1x"), None);
         assert_eq!(name("cart-pole.v1 in"), Some((" in", "cart-pole.v1")));
         assert_eq!(integer("99999999999999999999999"), Some(("", None)));
+        assert_eq!(numbered_index("x12", b'x'), Some(Some(12)));
+        assert_eq!(numbered_index("a0", b'a'), Some(Some(0)));
+        assert_eq!(numbered_index("x99999999999999999999999", b'x'), Some(None));
+        for not in ["x", "x1a", "y1", "", "x-1", "x+1"] {
+            assert_eq!(numbered_index(not, b'x'), None, "{not}");
+        }
     }
 }

@@ -6,10 +6,16 @@
 //! built is checked against the same limit, so that a long chain like `x0*x1*x2*...` cannot
 //! build a tree too deep to drop. Unary minus is a loop, not recursion.
 //!
-//! Every function returns the unparsed rest of the line on success, or a [`Fail`] holding the
+//! Every statement function returns the unparsed rest of the line on success (the expression
+//! parser keeps it in a cursor instead, see [`ExprParser::rest`]), or a [`Fail`] holding the
 //! rest of the line *where* the problem is, which [`parse_policy`] turns into a line and column.
+//!
+//! Most of the parser's time goes to moving results up through the levels of the grammar, to
+//! the allocator, and to scanning bytes, so the code keeps results small (a boxed [`Fail`], a
+//! [`Node`] returned as it came where a level adds nothing), allocates only what the tree
+//! keeps (see [`Node::weight`]), and scans tokens and lines as bytes.
 
-use super::lex::{ident, integer, name, number_run, number_value, ws};
+use super::lex::{self, ident, integer, name, numbered_index, ws};
 use crate::canon::LinearBuilder;
 use crate::error::{Counted, ErrorKind, ParseError};
 use crate::expr::Expr;
@@ -19,12 +25,21 @@ use crate::limits::{
 use crate::ops::Op;
 use crate::policy::{FORMAT_VERSION, Metadata, Policy};
 use crate::validate::{valid_family, valid_name};
+use alloc::boxed::Box;
 use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 
 /// A problem at `at`, the rest of the current line from the offending character on.
-struct Fail<'a> {
+///
+/// Boxed: every parsing function returns a `Result` with a `Fail` inside, and a one-pointer
+/// error keeps those results as small as their values (errors are rare, the allocation cheap
+/// next to building the message). With the position and kind inline, every result was at
+/// least 64 bytes and copying them between the levels of the grammar was a tenth of the time.
+struct Fail<'a>(Box<Failure<'a>>);
+
+/// What a [`Fail`] holds.
+struct Failure<'a> {
     at: &'a str,
     kind: ErrorKind,
 }
@@ -32,7 +47,7 @@ struct Fail<'a> {
 type PResult<'a, T> = Result<(&'a str, T), Fail<'a>>;
 
 fn fail<'a, T>(at: &'a str, kind: ErrorKind) -> Result<T, Fail<'a>> {
-    Err(Fail { at, kind })
+    Err(Fail(Box::new(Failure { at, kind })))
 }
 
 fn expected<'a, T>(at: &'a str, what: &'static str) -> Result<T, Fail<'a>> {
@@ -45,12 +60,16 @@ fn expected<'a, T>(at: &'a str, what: &'static str) -> Result<T, Fail<'a>> {
     )
 }
 
-/// Consumes `c` after optional whitespace, or fails with "expected `what`".
-fn expect_char<'a>(s: &'a str, c: char, what: &'static str) -> Result<&'a str, Fail<'a>> {
+/// Consumes the ASCII character `c` after optional whitespace, or fails with "expected
+/// `what`". Always inlined: it runs between most tokens of the metadata, and the call cost
+/// more than its work.
+#[inline(always)]
+fn expect_char<'a>(s: &'a str, c: u8, what: &'static str) -> Result<&'a str, Fail<'a>> {
     let s = ws(s);
-    match s.strip_prefix(c) {
-        Some(rest) => Ok(rest),
-        None => expected(s, what),
+    if s.as_bytes().first() == Some(&c) {
+        Ok(&s[1..])
+    } else {
+        expected(s, what)
     }
 }
 
@@ -85,18 +104,58 @@ pub(crate) fn parse_policy(text: &str) -> Result<Policy, ParseError> {
     }
     let mut state = State::default();
     let mut line_count = 0;
-    for (i, raw) in text.split('\n').enumerate() {
-        line_count = i + 1;
-        let line = raw.strip_suffix('\r').unwrap_or(raw);
-        // A comment runs to the end of the line; no token contains `#`.
-        let content = line.find('#').map_or(line, |i| &line[..i]);
+    let mut unread = Some(text);
+    while let Some(text) = unread {
+        let (content, rest) = next_line(text);
+        unread = rest;
+        line_count += 1;
         state.line(content, line_count).map_err(|f| ParseError {
-            column: column(content, f.at),
-            kind: f.kind,
+            column: column(content, f.0.at),
+            kind: f.0.kind,
             line: line_count,
         })?;
     }
     state.finish(line_count + 1)
+}
+
+/// The first line of `text` without its comment and line end, and the text after its `\n`
+/// (`None` after the last line). A comment runs from `#` to the end of the line (no token
+/// contains `#`). One scan finds the end of the content, whichever of `#` and `\n` it is,
+/// rather than one search for the line end and one for a comment in every line.
+fn next_line(text: &str) -> (&str, Option<&str>) {
+    let bytes = text.as_bytes();
+    match line_break_or_comment(bytes) {
+        Some(i) if bytes[i] == b'#' => {
+            let rest = text[i..].find('\n').map(|j| &text[i + j + 1..]);
+            (&text[..i], rest)
+        }
+        Some(i) => {
+            let line = &text[..i];
+            (
+                line.strip_suffix('\r').unwrap_or(line),
+                Some(&text[i + 1..]),
+            )
+        }
+        None => (text.strip_suffix('\r').unwrap_or(text), None),
+    }
+}
+
+/// The index of the first `\n` or `#` in `bytes`. Blocks of 16 bytes with neither are
+/// skipped whole: the test of a block has no early exit, so the compiler makes it a few vector
+/// instructions instead of a branch per byte.
+fn line_break_or_comment(bytes: &[u8]) -> Option<usize> {
+    let stops = |b: u8| b == b'\n' || b == b'#';
+    let mut start = 0;
+    for block in bytes.chunks_exact(16) {
+        if block.iter().fold(false, |found, &b| found | stops(b)) {
+            break;
+        }
+        start += 16;
+    }
+    bytes[start..]
+        .iter()
+        .position(|&b| stops(b))
+        .map(|i| start + i)
 }
 
 /// Everything read so far.
@@ -104,9 +163,13 @@ pub(crate) fn parse_policy(text: &str) -> Result<Policy, ParseError> {
 struct State {
     seen_version: bool,
     family: Option<String>,
-    obs_names: Vec<String>,
-    obs_low: Vec<f64>,
-    obs_high: Vec<f64>,
+    /// Each observation's name and bounds, split into the three lists of [`Metadata`] at the
+    /// end: one vector grows while the lines are read instead of three.
+    obs: Vec<(String, f64, f64)>,
+    /// The observation names seen, as bits of [`name_bit`]: a name whose bit is clear is new,
+    /// so the names are compared only when a duplicate is possible (comparing each name with
+    /// all those before it took about a tenth of the time of an `obs` line).
+    obs_name_bits: u64,
     /// Action bounds with the line and column of their statement, for a late error.
     bounds: Vec<(f64, f64, usize, usize)>,
     z: Option<Vec<f64>>,
@@ -161,7 +224,7 @@ impl State {
                 },
             );
         }
-        let s = ws(expect_char(rest, ':', "`:`")?);
+        let s = ws(expect_char(rest, b':', "`:`")?);
         let Some((rest, value)) = integer(s) else {
             return expected(s, "the format version number");
         };
@@ -186,7 +249,7 @@ impl State {
                 },
             );
         }
-        let s = ws(expect_char(rest, ':', "`:`")?);
+        let s = ws(expect_char(rest, b':', "`:`")?);
         let Some((rest, family)) = name(s) else {
             return expected(s, "a family name");
         };
@@ -205,8 +268,8 @@ impl State {
     /// `obs xI: [NAME] [in [LO, HI]]`
     fn obs<'a>(&mut self, rest: &'a str) -> Result<(), Fail<'a>> {
         let s = ws(rest);
-        let index = self.obs_names.len();
-        let rest = numbered(s, 'x', index, "obs x")?;
+        let index = self.obs.len();
+        let rest = numbered(s, b'x', index, "obs x")?;
         if index >= MAX_OBS {
             return fail(
                 s,
@@ -227,7 +290,7 @@ impl State {
                 if !valid_name(word) {
                     return fail(s, ErrorKind::InvalidName { name: word.into() });
                 }
-                if self.obs_names.iter().any(|n| n == word) {
+                if self.has_obs_name(word) {
                     return fail(
                         s,
                         ErrorKind::Duplicate {
@@ -245,19 +308,30 @@ impl State {
             }
         }
         expect_end(s)?;
-        let obs_name = obs_name.unwrap_or_else(|| format!("x{index}"));
-        if self.obs_names.contains(&obs_name) {
-            return fail(
-                rest,
-                ErrorKind::Duplicate {
-                    what: format!("observation name `{obs_name}`"),
-                },
-            );
-        }
-        self.obs_names.push(obs_name);
-        self.obs_low.push(low);
-        self.obs_high.push(high);
+        let obs_name = match obs_name {
+            // A written name was checked against the others above.
+            Some(written) => written,
+            None => {
+                let default = format!("x{index}");
+                if self.has_obs_name(&default) {
+                    return fail(
+                        rest,
+                        ErrorKind::Duplicate {
+                            what: format!("observation name `{default}`"),
+                        },
+                    );
+                }
+                default
+            }
+        };
+        self.obs_name_bits |= name_bit(&obs_name);
+        self.obs.push((obs_name, low, high));
         Ok(())
+    }
+
+    /// Whether an observation read so far is named `name`.
+    fn has_obs_name(&self, name: &str) -> bool {
+        self.obs_name_bits & name_bit(name) != 0 && self.obs.iter().any(|(n, ..)| n == name)
     }
 
     /// `action aI: in [LO, HI]`
@@ -270,7 +344,7 @@ impl State {
     ) -> Result<(), Fail<'a>> {
         let s = ws(rest);
         let index = self.bounds.len();
-        let rest = numbered(s, 'a', index, "action a")?;
+        let rest = numbered(s, b'a', index, "action a")?;
         if index >= MAX_ACTIONS {
             return fail(
                 s,
@@ -280,7 +354,7 @@ impl State {
                 },
             );
         }
-        let s = ws(expect_char(rest, ':', "`:`")?);
+        let s = ws(expect_char(rest, b':', "`:`")?);
         let Some(after) = keyword(s, "in") else {
             return expected(s, "`in [low, high]`");
         };
@@ -295,8 +369,8 @@ impl State {
         if self.z.is_some() {
             return fail(start, ErrorKind::Duplicate { what: "z".into() });
         }
-        let mut s = ws(expect_char(rest, ':', "`:`")?);
-        s = expect_char(s, '[', "`[`")?;
+        let mut s = ws(expect_char(rest, b':', "`:`")?);
+        s = expect_char(s, b'[', "`[`")?;
         let mut values = Vec::new();
         if let Some(after) = ws(s).strip_prefix(']') {
             s = after;
@@ -356,7 +430,7 @@ impl State {
                 },
             );
         }
-        let after = ws(expect_char(after, ':', "`:`")?);
+        let after = ws(expect_char(after, b':', "`:`")?);
         let (after, value) = signed_number(after, "the parameter's value")?;
         expect_end(after)?;
         self.task.push((key.into(), value));
@@ -385,19 +459,20 @@ impl State {
                 },
             );
         }
-        let s = ws(expect_char(rest, '=', "`=`")?);
+        let s = ws(expect_char(rest, b'=', "`=`")?);
         let after_tanh = match ident(s) {
             Some((after, "tanh")) => after,
             _ => return fail(s, ErrorKind::MissingTanh),
         };
-        let s = expect_char(after_tanh, '(', "`(` after `tanh`")?;
+        let s = expect_char(after_tanh, b'(', "`(` after `tanh`")?;
         let mut parser = ExprParser {
-            obs_dim: self.obs_names.len(),
+            rest: s,
+            obs_dim: self.obs.len(),
             nest: 0,
             work: 0,
         };
-        let (s, Node { e: expr, .. }) = parser.sum(s)?;
-        let s = expect_char(s, ')', "`)` closing `tanh(`")?;
+        let expr = parser.sum()?.into_expr();
+        let s = expect_char(parser.rest, b')', "`)` closing `tanh(`")?;
         expect_end(s)?;
         self.nodes += expr.node_count();
         if self.nodes > MAX_NODES {
@@ -413,7 +488,7 @@ impl State {
         Ok(())
     }
 
-    fn finish(self, end_line: usize) -> Result<Policy, ParseError> {
+    fn finish(mut self, end_line: usize) -> Result<Policy, ParseError> {
         let at_end = |kind| ParseError {
             kind,
             line: end_line,
@@ -438,9 +513,10 @@ impl State {
         let bound = |i: usize| self.bounds.get(i).map_or((-1.0, 1.0), |b| (b.0, b.1));
         let meta = Metadata {
             family: self.family,
-            obs_names: self.obs_names,
-            obs_low: self.obs_low,
-            obs_high: self.obs_high,
+            obs_low: self.obs.iter().map(|o| o.1).collect(),
+            obs_high: self.obs.iter().map(|o| o.2).collect(),
+            // Drained: collecting `into_iter()` would reuse the triples' larger buffer.
+            obs_names: self.obs.drain(..).map(|o| o.0).collect(),
             action_low: (0..n).map(|i| bound(i).0).collect(),
             action_high: (0..n).map(|i| bound(i).1).collect(),
             z: self.z,
@@ -453,19 +529,21 @@ impl State {
     }
 }
 
+/// The bit of a 64-bit set that stands for `name` (a hash of its length and last byte).
+fn name_bit(name: &str) -> u64 {
+    let last = name.as_bytes().last().copied().unwrap_or(0);
+    1 << ((name.len() * 7 + usize::from(last)) % 64)
+}
+
 /// The index `I` of a formula name `aI`.
 fn formula_index(word: &str) -> Option<usize> {
-    let digits = word.strip_prefix('a')?;
-    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    Some(digits.parse().unwrap_or(usize::MAX))
+    numbered_index(word, b'a').map(|i| i.unwrap_or(usize::MAX))
 }
 
 /// `PREFIX INDEX` where the index must be `expected` (items come in order).
 fn numbered<'a>(
     s: &'a str,
-    prefix: char,
+    prefix: u8,
     expected: usize,
     what: &'static str,
 ) -> Result<&'a str, Fail<'a>> {
@@ -473,14 +551,12 @@ fn numbered<'a>(
         return fail(
             s,
             ErrorKind::Expected {
-                expected: if prefix == 'x' { "`x<i>`" } else { "`a<i>`" },
+                expected: if prefix == b'x' { "`x<i>`" } else { "`a<i>`" },
                 found: s.chars().next(),
             },
         );
     };
-    let digits = word.strip_prefix(prefix).unwrap_or("");
-    let index = (!digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()))
-        .then(|| digits.parse::<usize>().unwrap_or(usize::MAX));
+    let index = numbered_index(word, prefix).map(|i| i.unwrap_or(usize::MAX));
     if index != Some(expected) {
         return fail(
             s,
@@ -503,11 +579,11 @@ fn keyword<'a>(s: &'a str, kw: &str) -> Option<&'a str> {
 
 /// `[LO, HI]`; `finite` for action bounds (which must be finite with `LO < HI`).
 fn interval<'a>(s: &'a str, start: &'a str, finite: bool) -> PResult<'a, (f64, f64)> {
-    let s = expect_char(s, '[', "`[`")?;
+    let s = expect_char(s, b'[', "`[`")?;
     let (s, low) = bound(ws(s))?;
-    let s = expect_char(s, ',', "`,`")?;
+    let s = expect_char(s, b',', "`,`")?;
     let (s, high) = bound(ws(s))?;
-    let s = expect_char(s, ']', "`]`")?;
+    let s = expect_char(s, b']', "`]`")?;
     let ok = if finite {
         low.is_finite() && high.is_finite() && low < high
     } else {
@@ -530,7 +606,7 @@ fn bound(s: &str) -> PResult<'_, f64> {
         };
         return Ok((rest, v));
     }
-    signed_number(s, "a bound (a number, `inf` or `-inf`)")
+    signed(body, negative, "a bound (a number, `inf` or `-inf`)")
 }
 
 /// An optional `+` or `-`, and whether it was `-`.
@@ -547,7 +623,16 @@ fn sign(s: &str) -> (&str, bool) {
 /// A finite number with an optional sign.
 fn signed_number<'a>(s: &'a str, what: &'static str) -> PResult<'a, f64> {
     let (body, negative) = sign(s);
-    if !body.starts_with(|c: char| c.is_ascii_digit() || c == '.') {
+    signed(body, negative, what)
+}
+
+/// The finite number `body`, after a sign that was `-` if `negative`.
+fn signed<'a>(body: &'a str, negative: bool, what: &'static str) -> PResult<'a, f64> {
+    if !body
+        .as_bytes()
+        .first()
+        .is_some_and(|&b| b.is_ascii_digit() || b == b'.')
+    {
         return expected(body, what);
     }
     let (rest, v) = number(body)?;
@@ -556,8 +641,8 @@ fn signed_number<'a>(s: &'a str, what: &'static str) -> PResult<'a, f64> {
 
 /// An unsigned finite number; `s` starts with a digit or `.`.
 fn number(s: &str) -> PResult<'_, f64> {
-    let (run, rest) = number_run(s);
-    match number_value(run) {
+    let (run, value, rest) = lex::number(s);
+    match value {
         Some(v) if v.is_finite() => Ok((rest, v)),
         Some(_) => fail(s, ErrorKind::NotFinite { what: "the number" }),
         None => fail(s, ErrorKind::InvalidNumber { text: run.into() }),
@@ -570,23 +655,108 @@ const MAX_WORK: usize = 1 << 24;
 
 /// An expression being built, with its depth: exact for what the printer writes, an upper
 /// bound when folding collapses a written node (`1*(x0)`), so computing it never needs a walk.
+///
+/// A node is 64 bytes, and each level of the grammar that takes one out of a callee's
+/// `Result` and puts it into its own copies it, reading back right away what was just
+/// written field by field (a stall on store forwarding); so a level that adds nothing to a
+/// node returns the callee's `Result` as it is (`unary` without a sign, `sum` of one term).
 struct Node {
     e: Expr,
+    /// `None`: the node is `e`. `Some(w)`: it is `w*e`, the one-term combination
+    /// `Expr::Linear { terms: vec![(w, e)], bias: 0.0 }` that [`Expr::times`] makes of a
+    /// constant `w` (not 0 or 1) and an `e` that is neither a constant nor a combination, not
+    /// yet allocated: most such products (`0.5*x3`, `1.2*sin(...)`) are terms of a sum, whose
+    /// builder would only copy the term out of the combination and free it. Anything else
+    /// takes [`Node::into_expr`].
+    weight: Option<f64>,
     depth: usize,
 }
 
 impl Node {
+    fn new(e: Expr, depth: usize) -> Self {
+        Node {
+            e,
+            weight: None,
+            depth,
+        }
+    }
+
     fn leaf(e: Expr) -> Self {
-        Node { e, depth: 1 }
+        Node::new(e, 1)
+    }
+
+    /// Whether the node is a weight not yet applied (see [`Node::weight`]).
+    fn is_scaled(&self) -> bool {
+        self.weight.is_some()
     }
 
     fn is_linear(&self) -> bool {
-        matches!(self.e, Expr::Linear { .. })
+        self.is_scaled() || matches!(self.e, Expr::Linear { .. })
+    }
+
+    fn is_const(&self) -> bool {
+        self.constant().is_some()
+    }
+
+    /// The value of a constant node.
+    fn constant(&self) -> Option<f64> {
+        match self.e {
+            Expr::Const(c) if !self.is_scaled() => Some(c),
+            _ => None,
+        }
+    }
+
+    /// The number of terms if the node is a linear combination, or 0.
+    fn term_count(&self) -> usize {
+        match &self.e {
+            _ if self.is_scaled() => 1,
+            Expr::Linear { terms, .. } => terms.len(),
+            _ => 0,
+        }
+    }
+
+    /// The expression, with a pending weight applied.
+    fn into_expr(self) -> Expr {
+        match self.weight {
+            Some(w) => Expr::Linear {
+                terms: alloc::vec![(w, self.e)],
+                bias: 0.0,
+            },
+            None => self.e,
+        }
+    }
+
+    /// Adds the node (or its negation) to a sum.
+    fn add_to(self, sum: &mut LinearBuilder, negative: bool) {
+        match self.weight {
+            Some(w) => sum.add_term(w, self.e, negative),
+            None => sum.add(self.e, negative),
+        }
+    }
+}
+
+/// `a * b` as [`Expr::times`] builds it, with a one-term result left as a pending weight
+/// (see [`Node::weight`]); the depth is left to the caller. The weight is taken straight from
+/// the nodes, not by way of `Expr::times`, so the common `0.5*x3` moves `x3` once.
+fn times(a: Node, b: Node) -> Node {
+    let (w, e) = match (a.constant(), b.constant()) {
+        (Some(w), None) if w != 0.0 && w != 1.0 && !b.is_linear() => (w, b.e),
+        (None, Some(w)) if w != 0.0 && w != 1.0 && !a.is_linear() => (w, a.e),
+        _ => return Node::new(Expr::times(a.into_expr(), b.into_expr()), 0),
+    };
+    Node {
+        e,
+        weight: Some(w),
+        depth: 0,
     }
 }
 
 /// The recursive-descent expression parser of one formula.
-struct ExprParser {
+struct ExprParser<'a> {
+    /// The unparsed rest of the line. Each function below parses from here and leaves it after
+    /// what it read: a cursor rather than a rest returned with every node, which keeps the
+    /// results that move up through the levels of the grammar small (see [`Node`]).
+    rest: &'a str,
     obs_dim: usize,
     /// Current nesting of parentheses and calls.
     nest: usize,
@@ -594,82 +764,82 @@ struct ExprParser {
     work: usize,
 }
 
-impl ExprParser {
+impl<'a> ExprParser<'a> {
     /// `EXPR = TERM { ("+" | "-") TERM }`
-    fn sum<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
-        let start = ws(s);
-        let (mut s, first) = self.term(start)?;
-        let mut sum: Option<(LinearBuilder, usize)> = None;
-        let mut pending = Some(first);
+    fn sum(&mut self) -> Result<Node, Fail<'a>> {
+        let start = ws(self.rest);
+        self.rest = start;
+        let first = self.term();
+        let t = ws(self.rest);
+        if first.is_err() || !matches!(t.as_bytes().first(), Some(b'+' | b'-')) {
+            // A single term is the sum, returned as it is (see [`Node`]).
+            return first;
+        }
+        let first = first?;
+        self.charge(&first, t)?;
+        let mut deepest = term_depth(&first);
+        let mut builder = LinearBuilder::new();
+        first.add_to(&mut builder, false);
         loop {
-            let t = ws(s);
-            let negative = match t.chars().next() {
-                Some('+') => false,
-                Some('-') => true,
+            let t = ws(self.rest);
+            let negative = match t.as_bytes().first() {
+                Some(b'+') => false,
+                Some(b'-') => true,
                 _ => break,
             };
-            let (builder, deepest) = sum.get_or_insert_with(|| (LinearBuilder::new(), 0));
-            if let Some(first) = pending.take() {
-                self.charge(&first.e, t)?;
-                *deepest = (*deepest).max(term_depth(&first));
-                builder.add(first.e, false);
-            }
-            let (rest, next) = self.term(&t[1..])?;
-            self.charge(&next.e, t)?;
-            *deepest = (*deepest).max(term_depth(&next));
-            builder.add(next.e, negative);
-            s = rest;
+            self.rest = &t[1..];
+            let next = self.term()?;
+            self.charge(&next, t)?;
+            deepest = deepest.max(term_depth(&next));
+            next.add_to(&mut builder, negative);
         }
-        match (sum, pending) {
-            (None, Some(n)) => Ok((s, n)),
-            (Some((b, deepest)), _) => {
-                let e = b.finish();
-                check_finite_constant(&e, start)?;
-                check_finite_weights(&e, start)?;
-                let depth = match e {
-                    Expr::Const(_) => 1,
-                    Expr::Linear { .. } => deepest + 1,
-                    _ => deepest,
-                };
-                check_depth(depth, start)?;
-                Ok((s, Node { e, depth }))
-            }
-            (None, None) => expected(start, "an expression"),
-        }
+        let n = Node::new(builder.finish(), 0);
+        check_finite_constant(&n.e, start)?;
+        check_finite_weights(&n, start)?;
+        let depth = match n.e {
+            Expr::Const(_) => 1,
+            Expr::Linear { .. } => deepest + 1,
+            _ => deepest,
+        };
+        check_depth(depth, start)?;
+        Ok(Node { depth, ..n })
     }
 
     /// `TERM = UNARY { ("*" | "/") UNARY }`
-    fn term<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
-        let (mut s, mut acc) = self.unary(s)?;
+    fn term(&mut self) -> Result<Node, Fail<'a>> {
+        let mut acc = self.unary()?;
         loop {
-            let t = ws(s);
-            let divide = match t.chars().next() {
-                Some('*') => false,
-                Some('/') => true,
+            let t = ws(self.rest);
+            let divide = match t.as_bytes().first() {
+                Some(b'*') => false,
+                Some(b'/') => true,
                 _ => break,
             };
-            let (rest, rhs) = self.unary(&t[1..])?;
-            self.charge(&acc.e, t)?;
-            self.charge(&rhs.e, t)?;
+            self.rest = &t[1..];
+            let rhs = self.unary()?;
+            self.charge(&acc, t)?;
+            self.charge(&rhs, t)?;
             // Which operand a constant scales, if one does: decided before the move.
-            let acc_const = matches!(acc.e, Expr::Const(_));
+            let acc_const = acc.is_const();
             let (da, la) = (acc.depth, acc.is_linear());
             let (db, lb) = (rhs.depth, rhs.is_linear());
-            let e = if divide {
-                Expr::over(acc.e, rhs.e)
+            let product = if divide {
+                Node::new(Expr::over(acc.into_expr(), rhs.into_expr()), 0)
             } else {
-                Expr::times(acc.e, rhs.e)
+                times(acc, rhs)
             };
-            check_finite_constant(&e, t)?;
-            check_finite_weights(&e, t)?;
-            let depth = match &e {
+            check_finite_constant(&product.e, t)?;
+            check_finite_weights(&product, t)?;
+            let depth = match product.e {
+                // `w*e`: the operand `e` (not a combination) wrapped in a combination.
+                _ if product.is_scaled() => 1 + if acc_const { db } else { da },
                 Expr::Const(_) => 1,
                 Expr::Product(..) | Expr::Quotient(..) => 1 + da.max(db),
-                r => {
+                _ => {
                     // A constant scaled the other operand: a linear combination keeps its
                     // shape, anything else is wrapped in one.
                     let (d, linear) = if acc_const { (db, lb) } else { (da, la) };
-                    if matches!(r, Expr::Linear { .. }) && !linear {
+                    if product.is_linear() && !linear {
                         d + 1
                     } else {
                         d
@@ -677,66 +847,69 @@ impl ExprParser {
                 }
             };
             check_depth(depth, t)?;
-            acc = Node { e, depth };
-            s = rest;
+            acc = Node { depth, ..product };
         }
-        Ok((s, acc))
+        Ok(acc)
     }
 
     /// `UNARY = { "-" } PRIMARY`, as a loop: an even number of signs cancels exactly.
-    fn unary<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
-        let start = ws(s);
+    fn unary(&mut self) -> Result<Node, Fail<'a>> {
+        let start = ws(self.rest);
         let mut s = start;
         let mut negative = false;
         while let Some(rest) = s.strip_prefix('-') {
             negative = !negative;
             s = ws(rest);
         }
-        let (rest, n) = self.primary(s)?;
+        self.rest = s;
+        let n = self.primary();
         if !negative {
-            return Ok((rest, n));
+            // Returned as it is, not taken out and put back: see [`Node`].
+            return n;
         }
-        self.charge(&n.e, start)?;
+        let n = n?;
+        self.charge(&n, start)?;
         let (d, linear) = (n.depth, n.is_linear());
-        let e = n.e.negated();
+        let e = n.into_expr().negated();
         let depth = match e {
             Expr::Const(_) => 1,
             Expr::Linear { .. } if !linear => d + 1,
             _ => d,
         };
         check_depth(depth, start)?;
-        Ok((rest, Node { e, depth }))
+        Ok(Node::new(e, depth))
     }
 
-    /// `PRIMARY = NUMBER | "x" DIGITS | FUNC "(" EXPR { "," EXPR } ")" | "(" EXPR ")"`
-    fn primary<'a>(&mut self, s: &'a str) -> PResult<'a, Node> {
-        let s = ws(s);
-        let Some(first) = s.chars().next() else {
+    /// `PRIMARY = NUMBER | "x" DIGITS | FUNC "(" EXPR { "," EXPR } ")" | "(" EXPR ")"`, from
+    /// the cursor, where [`ExprParser::unary`] left it after the blanks.
+    fn primary(&mut self) -> Result<Node, Fail<'a>> {
+        let s = self.rest;
+        let Some(&first) = s.as_bytes().first() else {
             return expected(s, "an operand (a number, `x<i>`, a call or `(`)");
         };
-        if first == '(' {
+        if first == b'(' {
             self.enter(s)?;
-            let (rest, n) = self.sum(&s[1..])?;
-            let rest = expect_char(rest, ')', "`)`")?;
+            self.rest = &s[1..];
+            let n = self.sum()?;
+            self.rest = expect_char(self.rest, b')', "`)`")?;
             self.nest -= 1;
-            return Ok((rest, n));
+            return Ok(n);
         }
-        if first.is_ascii_digit() || first == '.' {
+        if first.is_ascii_digit() || first == b'.' {
             let (rest, v) = number(s)?;
-            return Ok((rest, Node::leaf(Expr::Const(v))));
+            self.rest = rest;
+            return Ok(Node::leaf(Expr::Const(v)));
         }
         let Some((rest, word)) = ident(s) else {
             return expected(s, "an operand (a number, `x<i>`, a call or `(`)");
         };
         let after = ws(rest);
         if let Some(args_start) = after.strip_prefix('(') {
-            return self.call(s, word, after, args_start);
+            self.rest = args_start;
+            return self.call(s, word, after);
         }
-        if let Some(digits) = word.strip_prefix('x')
-            && !digits.is_empty()
-            && digits.bytes().all(|b| b.is_ascii_digit())
-        {
-            let Ok(index) = digits.parse::<usize>() else {
+        if let Some(index) = numbered_index(word, b'x') {
+            let Some(index) = index else {
                 return fail(s, ErrorKind::UnknownVariable { name: word.into() });
             };
             if index >= self.obs_dim {
@@ -748,7 +921,8 @@ impl ExprParser {
                     },
                 );
             }
-            return Ok((rest, Node::leaf(Expr::Var(index))));
+            self.rest = rest;
+            return Ok(Node::leaf(Expr::Var(index)));
         }
         if word == "tanh" || Op::from_name(word).is_some() {
             return expected(after, "`(` after the function name");
@@ -756,14 +930,9 @@ impl ExprParser {
         fail(s, ErrorKind::UnknownVariable { name: word.into() })
     }
 
-    /// `FUNC "(" EXPR { "," EXPR } ")"`; `s` is at the name, `paren` at `(`.
-    fn call<'a>(
-        &mut self,
-        s: &'a str,
-        word: &str,
-        paren: &'a str,
-        args_start: &'a str,
-    ) -> PResult<'a, Node> {
+    /// `FUNC "(" EXPR { "," EXPR } ")"`; `s` is at the name, `paren` at `(`, the cursor after
+    /// it.
+    fn call(&mut self, s: &'a str, word: &str, paren: &'a str) -> Result<Node, Fail<'a>> {
         if word == "tanh" {
             return fail(s, ErrorKind::MisplacedTanh);
         }
@@ -773,16 +942,15 @@ impl ExprParser {
         self.enter(paren)?;
         let mut args = Vec::with_capacity(op.arity());
         let mut deepest = 0;
-        let mut rest = args_start;
         loop {
-            let (after, arg) = self.sum(rest)?;
+            let arg = self.sum()?;
             deepest = deepest.max(arg.depth);
-            args.push(arg.e);
-            let after = ws(after);
+            args.push(arg.into_expr());
+            let after = ws(self.rest);
             if let Some(a) = after.strip_prefix(',') {
-                rest = a;
+                self.rest = a;
             } else if let Some(a) = after.strip_prefix(')') {
-                rest = a;
+                self.rest = a;
                 break;
             } else {
                 return expected(after, "`,` or `)`");
@@ -800,17 +968,11 @@ impl ExprParser {
             );
         }
         check_depth(deepest + 1, s)?;
-        Ok((
-            rest,
-            Node {
-                e: Expr::call(op, args),
-                depth: deepest + 1,
-            },
-        ))
+        Ok(Node::new(Expr::call(op, args), deepest + 1))
     }
 
     /// One level deeper into parentheses or a call.
-    fn enter<'a>(&mut self, at: &'a str) -> Result<(), Fail<'a>> {
+    fn enter(&mut self, at: &'a str) -> Result<(), Fail<'a>> {
         self.nest += 1;
         if self.nest > MAX_DEPTH {
             return fail(at, ErrorKind::TooDeep { limit: MAX_DEPTH });
@@ -818,19 +980,17 @@ impl ExprParser {
         Ok(())
     }
 
-    /// Counts the terms a scale or merge of `e` will copy.
-    fn charge<'a>(&mut self, e: &Expr, at: &'a str) -> Result<(), Fail<'a>> {
-        if let Expr::Linear { terms, .. } = e {
-            self.work += terms.len();
-            if self.work > MAX_WORK {
-                return fail(
-                    at,
-                    ErrorKind::TooMany {
-                        what: Counted::Nodes,
-                        limit: MAX_NODES,
-                    },
-                );
-            }
+    /// Counts the terms a scale or merge of `n` will copy.
+    fn charge(&mut self, n: &Node, at: &'a str) -> Result<(), Fail<'a>> {
+        self.work += n.term_count();
+        if self.work > MAX_WORK {
+            return fail(
+                at,
+                ErrorKind::TooMany {
+                    what: Counted::Nodes,
+                    limit: MAX_NODES,
+                },
+            );
         }
         Ok(())
     }
@@ -839,10 +999,12 @@ impl ExprParser {
 /// The depth a summand contributes to the sum it is added to: a linear combination is merged
 /// (its terms become the sum's), a constant goes to the bias.
 fn term_depth(n: &Node) -> usize {
-    match n.e {
-        Expr::Const(_) => 0,
-        Expr::Linear { .. } => n.depth - 1,
-        _ => n.depth,
+    if n.is_const() {
+        0
+    } else if n.is_linear() {
+        n.depth - 1
+    } else {
+        n.depth
     }
 }
 
@@ -869,10 +1031,15 @@ fn check_finite_constant<'a>(e: &Expr, at: &'a str) -> Result<(), Fail<'a>> {
 }
 
 /// Scaling by a constant can overflow a weight or bias (`1e300*(1e300*x0 + 1)`).
-fn check_finite_weights<'a>(e: &Expr, at: &'a str) -> Result<(), Fail<'a>> {
-    if let Expr::Linear { terms, bias } = e
-        && (!bias.is_finite() || terms.iter().any(|(w, _)| !w.is_finite()))
-    {
+fn check_finite_weights<'a>(n: &Node, at: &'a str) -> Result<(), Fail<'a>> {
+    let finite = match &n.e {
+        _ if n.is_scaled() => n.weight.is_some_and(f64::is_finite),
+        Expr::Linear { terms, bias } => {
+            bias.is_finite() && terms.iter().all(|(w, _)| w.is_finite())
+        }
+        _ => true,
+    };
+    if !finite {
         return fail(
             at,
             ErrorKind::NotFinite {
