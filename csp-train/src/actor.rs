@@ -54,6 +54,9 @@ pub struct RegWeights {
     /// PEARL's penalties on the neural actor's mean and log sigma.
     pub mlp_mean: f64,
     pub mlp_log_std: f64,
+    /// Not a weight but part of the same loss: the `e` of [`tanh_gaussian`]'s squashing
+    /// correction (0: exact).
+    pub log_prob_jacobian_eps: f64,
 }
 
 /// Regularisation terms of one actor forward pass (all scalars).
@@ -201,14 +204,27 @@ pub fn obs_with_z(obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
 
 /// Samples `a = tanh(mean + std * eps)` and its log-probability under the tanh-Gaussian.
 ///
-/// `log pi = sum_A [ -eps^2/2 - log std - ln(2 pi)/2 - ln(1 - tanh(u)^2) ]` with
-/// `ln(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2u))`, exact and finite for any `u`.
-pub fn tanh_gaussian(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> Result<(Tensor, Tensor)> {
+/// `log pi = sum_A [ -eps^2/2 - log std - ln(2 pi)/2 - ln(1 - tanh(u)^2) ]`. With
+/// `jacobian_eps == 0` the last term is exact, `ln(1 - tanh(u)^2) = 2 (ln 2 - u -
+/// softplus(-2u))`, finite for any `u` but growing like `2|u|`; with `jacobian_eps = e > 0` it
+/// is `ln(1 - tanh(u)^2 + e)` (rlkit's TanhNormal, the authors' code, uses e = 1e-6), at most
+/// `-ln(e)` per dimension, so a huge pre-tanh mean cannot make log pi (and through the Bellman
+/// target's entropy term, the Q values) huge.
+pub fn tanh_gaussian(
+    mean: &Tensor,
+    log_std: &Tensor,
+    eps: &Tensor,
+    jacobian_eps: f64,
+) -> Result<(Tensor, Tensor)> {
     let u = (mean + (log_std.exp()? * eps)?)?;
     let actions = u.tanh()?;
     let half_ln_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
-    let log_jac = ((crate::nn::softplus(&u.affine(-2.0, 0.0)?)? + &u)?
-        .affine(-2.0, 2.0 * std::f64::consts::LN_2))?;
+    let log_jac = if jacobian_eps > 0.0 {
+        (actions.sqr()?.affine(-1.0, 1.0 + jacobian_eps)?).log()?
+    } else {
+        ((crate::nn::softplus(&u.affine(-2.0, 0.0)?)? + &u)?
+            .affine(-2.0, 2.0 * std::f64::consts::LN_2))?
+    };
     let per_dim = ((eps.sqr()?.affine(-0.5, -half_ln_2pi)? - log_std)? - log_jac)?;
     Ok((actions, per_dim.sum(1)?))
 }
@@ -352,7 +368,7 @@ impl SymbolicActor {
             .broadcast_as((s, t * b, a))?
             .reshape((s * t * b, a))?;
         let eps = noise.normal(&[s * t * b, a])?;
-        let (actions, log_pi) = tanh_gaussian(&mean, &log_std, &eps)?;
+        let (actions, log_pi) = tanh_gaussian(&mean, &log_std, &eps, reg.log_prob_jacobian_eps)?;
         let reg = if track {
             let penalty = (out.penalty_sum.expect("asked for") / (s * t * b) as f64)?;
             let total_w = (a * nw) as f64;
@@ -410,7 +426,7 @@ impl MlpActor {
         let mean = out.narrow(1, 0, a)?;
         let log_std = out.narrow(1, a, a)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
         let eps = noise.normal(&[mean.dim(0)?, a])?;
-        let (actions, log_pi) = tanh_gaussian(&mean, &log_std, &eps)?;
+        let (actions, log_pi) = tanh_gaussian(&mean, &log_std, &eps, reg.log_prob_jacobian_eps)?;
         let reg = if track {
             let m = mean.sqr()?.mean_all()?;
             let s = log_std.sqr()?.mean_all()?;
@@ -445,7 +461,7 @@ mod tests {
         let mean = Tensor::new(&[[0.3f32, -1.2]], &dev).unwrap();
         let log_std = Tensor::new(&[[-0.5f32, 0.4]], &dev).unwrap();
         let eps = Tensor::new(&[[0.7f32, -1.9]], &dev).unwrap();
-        let (a, lp) = tanh_gaussian(&mean, &log_std, &eps).unwrap();
+        let (a, lp) = tanh_gaussian(&mean, &log_std, &eps, 0.0).unwrap();
         let a = a.to_vec2::<f32>().unwrap();
         let mut want = 0.0f64;
         for (k, (m, ls, e)) in [(0.3f64, -0.5f64, 0.7f64), (-1.2, 0.4, -1.9)]
@@ -464,18 +480,42 @@ mod tests {
     }
 
     #[test]
+    fn a_jacobian_eps_caps_log_prob_for_huge_means_only() {
+        let dev = Device::Cpu;
+        let lp = |m: f64, e: f64| {
+            let (_, lp) = tanh_gaussian(
+                &Tensor::new(&[[m]], &dev).unwrap(),
+                &Tensor::new(&[[0.0f64]], &dev).unwrap(),
+                &Tensor::new(&[[0.5f64]], &dev).unwrap(),
+                e,
+            )
+            .unwrap();
+            lp.to_vec1::<f64>().unwrap()[0]
+        };
+        // Moderate means: rlkit's 1e-6 changes log pi by less than 1e-4.
+        for m in [-2.0, -0.3, 0.0, 0.9, 1.5] {
+            assert!((lp(m, 1e-6) - lp(m, 0.0)).abs() < 1e-4, "mean {m}");
+        }
+        // A huge mean: exact log pi grows like 2|u|; the capped one stays below -ln(1e-6).
+        assert!(lp(1e5, 0.0) > 1.9e5);
+        let capped = lp(1e5, 1e-6);
+        assert!(capped < -(1e-6f64).ln() && capped > 0.0, "{capped}");
+    }
+
+    #[test]
     fn log_prob_gradient_matches_finite_differences() {
         let dev = Device::Cpu;
         let m = Var::new(&[[0.8f64]], &dev).unwrap();
         let ls = Var::new(&[[-0.3f64]], &dev).unwrap();
         let eps = Tensor::new(&[[1.3f64]], &dev).unwrap();
-        let (_, lp) = tanh_gaussian(m.as_tensor(), ls.as_tensor(), &eps).unwrap();
+        let (_, lp) = tanh_gaussian(m.as_tensor(), ls.as_tensor(), &eps, 0.0).unwrap();
         let g = lp.sum_all().unwrap().backward().unwrap();
         let f = |mv: f64, lv: f64| {
             let (_, lp) = tanh_gaussian(
                 &Tensor::new(&[[mv]], &dev).unwrap(),
                 &Tensor::new(&[[lv]], &dev).unwrap(),
                 &eps,
+                0.0,
             )
             .unwrap();
             lp.to_vec1::<f64>().unwrap()[0]

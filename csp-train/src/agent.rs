@@ -154,6 +154,7 @@ impl Agent {
             weight_l1: cfg.weight_l1,
             mlp_mean: cfg.mlp_mean_reg,
             mlp_log_std: cfg.mlp_log_std_reg,
+            log_prob_jacobian_eps: cfg.log_prob_jacobian_eps,
         };
         Ok(Self {
             ps,

@@ -62,6 +62,7 @@ macro_rules! config {
     ($(
         $(#[doc = $doc:literal])*
         $(#[arg($($arg:tt)*)])?
+        $(#[serde($($serde:tt)*)])?
         $field:ident : $ty:ty,
     )*) => {
         /// Every setting of a training run (see the crate README for the reasoning behind the
@@ -69,7 +70,7 @@ macro_rules! config {
         #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
         #[serde(deny_unknown_fields)]
         pub struct TrainConfig {
-            $( $(#[doc = $doc])* pub $field: $ty, )*
+            $( $(#[doc = $doc])* $(#[serde($($serde)*)])? pub $field: $ty, )*
         }
 
         /// Any subset of [`TrainConfig`]: command-line flags and config files.
@@ -190,6 +191,13 @@ config! {
     mlp_mean_reg: f64,
     /// Weight of PEARL's penalty on the neural actor's log sigma (squared).
     mlp_log_std_reg: f64,
+    /// How log pi corrects for the tanh squashing: 0 (default) uses the exact
+    /// `-ln(1 - tanh(u)^2)`, which grows like 2|u| when the pre-tanh mean u is huge; a value
+    /// e > 0 uses `-ln(1 - tanh(u)^2 + e)` as rlkit (the authors' code base) does with 1e-6,
+    /// which caps the correction at `-ln(e)` per action dimension. See the crate README,
+    /// "Lunar lander, seed 1". Saved configurations without the field read 0.
+    #[serde(default)]
+    log_prob_jacobian_eps: f64,
     /// Evaluate every this many iterations (and at the last).
     eval_every: usize,
     /// Evaluation runs per task (the score averages them).
@@ -301,6 +309,7 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         weight_l1: 0.01,
         mlp_mean_reg: 1e-3,
         mlp_log_std_reg: 1e-3,
+        log_prob_jacobian_eps: 0.0,
         eval_every: 1,
         eval_runs: 2,
         eval_prior_trajectories: 2,
@@ -429,6 +438,7 @@ impl TrainConfig {
             ("weight_l1", self.weight_l1),
             ("mlp_mean_reg", self.mlp_mean_reg),
             ("mlp_log_std_reg", self.mlp_log_std_reg),
+            ("log_prob_jacobian_eps", self.log_prob_jacobian_eps),
         ];
         for (name, v) in nonneg {
             if !(v >= 0.0 && v.is_finite()) {
@@ -601,5 +611,15 @@ mod tests {
         bad = c.clone();
         bad.task = "{oops".into();
         assert!(bad.validate().unwrap_err().to_string().contains("`task`"));
+        // Run directories saved before `log_prob_jacobian_eps` existed still load (as 0).
+        let older: String = text
+            .lines()
+            .filter(|l| !l.starts_with("log_prob_jacobian_eps"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(older, text);
+        let back: TrainConfig = toml::from_str(&older).unwrap();
+        assert_eq!(back.log_prob_jacobian_eps, 0.0);
+        assert_eq!(back, c);
     }
 }
