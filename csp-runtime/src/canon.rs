@@ -40,6 +40,13 @@ impl Expr {
         }
     }
 
+    /// Whether [`Expr::scaled`] makes `w * self` the one-term combination `[(w, self)]` with
+    /// bias 0 (not a folded constant, a merged combination, `self` itself or 0). The text
+    /// parser keeps such products unallocated until it knows where they go.
+    pub(crate) fn scales_into_one_term(&self, w: f64) -> bool {
+        w != 0.0 && w != 1.0 && !matches!(self, Expr::Const(_) | Expr::Linear { .. })
+    }
+
     /// `-self`, canonical (the same as `self.scaled(-1.0)`; negation is exact).
     pub fn negated(self) -> Expr {
         self.scaled(-1.0)
@@ -241,6 +248,27 @@ mod tests {
         assert_eq!(inner.scaled(2.0), lin(vec![(6.0, Expr::Var(0))], 2.0));
         let nested = lin(vec![(2.0, lin(vec![(3.0, Expr::Var(0))], 1.0))], 0.0);
         assert_eq!(nested.canonical(), lin(vec![(6.0, Expr::Var(0))], 2.0));
+    }
+
+    #[test]
+    fn scales_into_one_term_says_what_scaled_builds() {
+        let exprs = [
+            Expr::Const(2.0),
+            Expr::Var(1),
+            lin(vec![(3.0, Expr::Var(0))], 1.0),
+            Expr::Call(Op::Sin, vec![Expr::Var(0)]),
+            Expr::Product(Box::new(Expr::Var(0)), Box::new(Expr::Var(1))),
+        ];
+        for e in exprs {
+            for w in [0.0, 1.0, -1.0, 0.5, -2.5] {
+                let one_term = lin(vec![(w, e.clone())], 0.0);
+                assert_eq!(
+                    e.scales_into_one_term(w),
+                    e.clone().scaled(w) == one_term,
+                    "{e:?} {w}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -740,8 +740,8 @@ impl Node {
 /// the nodes, not by way of `Expr::times`, so the common `0.5*x3` moves `x3` once.
 fn times(a: Node, b: Node) -> Node {
     let (w, e) = match (a.constant(), b.constant()) {
-        (Some(w), None) if w != 0.0 && w != 1.0 && !b.is_linear() => (w, b.e),
-        (None, Some(w)) if w != 0.0 && w != 1.0 && !a.is_linear() => (w, a.e),
+        (Some(w), None) if !b.is_scaled() && b.e.scales_into_one_term(w) => (w, b.e),
+        (None, Some(w)) if !a.is_scaled() && a.e.scales_into_one_term(w) => (w, a.e),
         _ => return Node::new(Expr::times(a.into_expr(), b.into_expr()), 0),
     };
     Node {
