@@ -191,11 +191,11 @@ config! {
     mlp_mean_reg: f64,
     /// Weight of PEARL's penalty on the neural actor's log sigma (squared).
     mlp_log_std_reg: f64,
-    /// How log pi corrects for the tanh squashing: 0 (default) uses the exact
-    /// `-ln(1 - tanh(u)^2)`, which grows like 2|u| when the pre-tanh mean u is huge; a value
-    /// e > 0 uses `-ln(1 - tanh(u)^2 + e)` as rlkit (the authors' code base) does with 1e-6,
-    /// which caps the correction at `-ln(e)` per action dimension. See the crate README,
-    /// "Lunar lander, seed 1". Saved configurations without the field read 0.
+    /// How log pi corrects for the tanh squashing: 0 (the default, except for lunar lander)
+    /// uses the exact `-ln(1 - tanh(u)^2)`, which grows like 2|u| when the pre-tanh
+    /// mean u is huge; a value e > 0 uses `-ln(1 - tanh(u)^2 + e)` as rlkit (the authors' code
+    /// base) does with 1e-6, which caps the correction at `-ln(e)` per action dimension. See
+    /// the crate README, "Lunar lander, seed 1". Saved configurations without the field read 0.
     #[serde(default)]
     log_prob_jacobian_eps: f64,
     /// Evaluate every this many iterations (and at the last).
@@ -309,7 +309,14 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         weight_l1: 0.01,
         mlp_mean_reg: 1e-3,
         mlp_log_std_reg: 1e-3,
-        log_prob_jacobian_eps: 0.0,
+        // Lunar lander: rlkit's capped tanh correction of log pi (PEARL's own code uses it). With
+        // the exact one, seed 1's initial pre-tanh means of ~1e5 drove the Q values to -1e6 and
+        // training never recovered (crate README, "Lunar lander, seed 1").
+        log_prob_jacobian_eps: if family == "lunarlander-params" {
+            1e-6
+        } else {
+            0.0
+        },
         eval_every: 1,
         eval_runs: 2,
         eval_prior_trajectories: 2,
@@ -385,6 +392,20 @@ impl TrainConfig {
         self.eval_runs = 1;
         self.eval_train_tasks = 2;
         self
+    }
+
+    /// [`shrunk_for_tests`](Self::shrunk_for_tests) trained long enough, with a sparsity
+    /// schedule done after one iteration and a high learning rate, for the selector to keep a
+    /// handful of paths: the tests that export formulas train this (an untrained selector
+    /// keeps ~95% of the paths, a formula csp-export refuses as too large).
+    pub fn sparse_for_tests(self) -> TrainConfig {
+        let mut c = self.shrunk_for_tests();
+        c.iterations = 4;
+        c.train_steps_per_iteration = 100;
+        c.learning_rate = 0.003;
+        c.schedule_iterations = 1;
+        c.l0_target_ratio = 0.3;
+        c
     }
 
     /// Checks ranges and combinations; the message names the field.
@@ -621,5 +642,27 @@ mod tests {
         let back: TrainConfig = toml::from_str(&older).unwrap();
         assert_eq!(back.log_prob_jacobian_eps, 0.0);
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn only_lunar_lander_caps_the_tanh_correction_by_default() {
+        for family in csp_envs::FAMILY_NAMES {
+            for setting in [Setting::Cpu, Setting::Paper] {
+                let c = family_defaults(family, setting).unwrap();
+                let expected = if family == "lunarlander-params" {
+                    1e-6
+                } else {
+                    0.0
+                };
+                assert_eq!(c.log_prob_jacobian_eps, expected, "{family} {setting:?}");
+            }
+        }
+        // A flag still overrides it (0 restores the exact form for lunar lander).
+        let flags = ConfigOverrides {
+            env: Some("lunarlander-params".into()),
+            log_prob_jacobian_eps: Some(0.0),
+            ..Default::default()
+        };
+        assert_eq!(resolve(&flags, None).unwrap().log_prob_jacobian_eps, 0.0);
     }
 }
