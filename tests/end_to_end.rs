@@ -1,9 +1,8 @@
 //! Train (tiny) -> export -> csp-runtime: the exported policy, loaded from its JSON file and
 //! evaluated by csp-runtime, acts like the trainer's own deployed policy on rollouts.
 //!
-//! The run is a few seconds: small networks, and a sparsity schedule that is done after one
-//! iteration with a high learning rate, so the selector keeps a handful of paths (an
-//! untrained selector keeps ~95% of them, whose formula csp-export refuses as too large).
+//! The run is a few seconds (`TrainConfig::sparse_for_tests`: small networks, a selector that
+//! keeps a handful of paths).
 
 use csp::closed_loop;
 use csp::export_tasks;
@@ -17,15 +16,9 @@ use rand_chacha::ChaCha8Rng;
 
 /// Cart-pole, CPU setting, shrunk to seconds; a sparse selector after four iterations.
 fn tiny_sparse_config() -> TrainConfig {
-    let mut c = family_defaults("cartpole-fl-ood", Setting::Cpu)
+    family_defaults("cartpole-fl-ood", Setting::Cpu)
         .unwrap()
-        .shrunk_for_tests();
-    c.iterations = 4;
-    c.train_steps_per_iteration = 100;
-    c.learning_rate = 0.003;
-    c.schedule_iterations = 1;
-    c.l0_target_ratio = 0.3;
-    c
+        .sparse_for_tests()
 }
 
 /// The largest difference of the runtime's action from the trainer's that the test accepts:

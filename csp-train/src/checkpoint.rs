@@ -142,7 +142,8 @@ pub struct CheckpointData<'a> {
     pub state: RunState,
 }
 
-fn checkpoints_dir(run: &Path) -> PathBuf {
+/// Where a run keeps its checkpoints and the `LATEST`/`BEST` pointers.
+pub fn checkpoints_dir(run: &Path) -> PathBuf {
     run.join("checkpoints")
 }
 

@@ -6,11 +6,13 @@ mod results;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use csp_train::config::TrainConfig;
 use csp_train::fsutil::write_atomic;
 use csp_train::metrics::Metrics;
 use results::curves::{self, FamilyCurves};
 use results::inference;
 use results::policies;
+use results::records;
 use results::runs::{self, Run, policy_name};
 use results::summary::{self, RunSummary, SummaryOptions};
 use results::table;
@@ -31,8 +33,15 @@ policy on the test tasks, and for CSP every test task exported and verified as
 recomputed only when the run has a newer checkpoint or other options were asked for.
 
 Writes into --out: table.md and table.csv (mean ± std over seeds per family), curves/*.png and
-curves.png (test return against env steps, mean over seeds, min-max shaded), and policies/
-(one exported CSP policy per family, compiled into `cargo bench --bench inference`). The
+curves.png (test return against env steps, mean over seeds, min-max shaded), policies/
+(one exported CSP policy per family, compiled into `cargo bench --bench inference`), and
+runs/<family>/<setting>/<policy>/seed<S>/, a record of each tabulated run (its config.toml,
+metrics.csv, summary.json and exports: everything above but the checkpoints). Records are read
+like runs, so the table can be rebuilt once the run directories are gone, and new runs added to
+it (a run supersedes the record of the same family, setting, actor and seed):
+
+  cargo run --release --bin csp-results -- results/runs --out results/ --cached-only
+  cargo run --release --features mujoco --bin csp-results -- results/runs runs/new --out results/ The
 table's inference columns come from OUT/inference.csv, which that benchmark writes: run the
 benchmark after this command, then this command again to fold the timings in.
 
@@ -43,9 +52,10 @@ summaries, once computed, are read by any build.";
 #[derive(Parser, Debug)]
 #[command(name = "csp-results", version, long_about = LONG_ABOUT)]
 struct Args {
-    /// Directory of runs (searched for run directories) or one run directory
-    #[arg(value_name = "RUNS")]
-    runs: PathBuf,
+    /// Directories of runs or run records (searched for directories holding config.toml),
+    /// or single run directories
+    #[arg(value_name = "RUNS", required = true, num_args = 1..)]
+    runs: Vec<PathBuf>,
 
     /// Output directory for table.md, table.csv, curves/, curves.png and policies/
     #[arg(long, default_value = "results", value_name = "DIR")]
@@ -110,35 +120,39 @@ fn run(args: &Args) -> Result<()> {
         eval_seed: args.eval_seed,
         export_seed: args.export_seed,
     };
-    let dirs = runs::discover(&args.runs)?;
-    if dirs.is_empty() {
-        bail!(
-            "{}: no run directories (directories holding config.toml) found",
-            args.runs.display()
-        );
+    let mut candidates: Vec<Run> = Vec::new();
+    for root in &args.runs {
+        let dirs = runs::discover(root)?;
+        if dirs.is_empty() {
+            bail!(
+                "{}: no run directories (directories holding config.toml) found",
+                root.display()
+            );
+        }
+        for dir in &dirs {
+            let run = Run::open(dir)?;
+            let name = describe_run(&run);
+            if run.checkpoint.is_none() {
+                eprintln!("{name}: no checkpoint yet, left out");
+                continue;
+            }
+            if !run.finished() && !args.include_unfinished {
+                eprintln!(
+                    "{name}: unfinished ({} of {} iterations), left out (--include-unfinished uses it)",
+                    run.iteration, run.config.iterations
+                );
+                continue;
+            }
+            candidates.push(run);
+        }
     }
     let mut summaries: Vec<(PathBuf, RunSummary)> = Vec::new();
     let mut metrics: Vec<(RunSummary, Metrics)> = Vec::new();
-    for dir in &dirs {
-        let run = Run::open(dir)?;
-        let name = format!(
-            "{} ({} {} seed {})",
-            dir.display(),
-            run.family(),
-            policy_name(run.policy()),
-            run.seed()
-        );
-        if run.checkpoint.is_none() {
-            eprintln!("{name}: no checkpoint yet, left out");
-            continue;
-        }
-        if !run.finished() && !args.include_unfinished {
-            eprintln!(
-                "{name}: unfinished ({} of {} iterations), left out (--include-unfinished uses it)",
-                run.iteration, run.config.iterations
-            );
-            continue;
-        }
+    let mut used: Vec<(PathBuf, TrainConfig)> = Vec::new();
+    for run in runs::drop_superseded_records(candidates) {
+        let dir = &run.dir;
+        used.push((dir.clone(), run.config.clone()));
+        runs::check_comparable(&used)?;
         let started = Instant::now();
         let (s, computed) = summary::summary(&run, &opts, args.cached_only)
             .with_context(|| format!("summarising {}", dir.display()))?;
@@ -164,6 +178,18 @@ fn run(args: &Args) -> Result<()> {
     }
     check_unique(&summaries)?;
     write_outputs(args, &summaries, &metrics)
+}
+
+/// `DIR (family actor seed S)`, or `... [record]` for a run record.
+fn describe_run(run: &Run) -> String {
+    format!(
+        "{} ({} {} seed {}){}",
+        run.dir.display(),
+        run.family(),
+        policy_name(run.policy()),
+        run.seed(),
+        if run.record { " [record]" } else { "" }
+    )
 }
 
 /// Two runs of the same family, setting, actor and seed would be averaged as two seeds.
@@ -210,6 +236,8 @@ fn write_outputs(
     let only: Vec<RunSummary> = summaries.iter().map(|(_, s)| s.clone()).collect();
     let rows = table::rows(&only, &timings);
 
+    let records = records::write(out, summaries)?;
+
     let choices = policies::choose(summaries);
     policies::write(&out.join("policies"), &choices)?;
 
@@ -255,6 +283,11 @@ fn write_outputs(
         out.join("curves").display(),
         choices.len(),
         out.join("policies").display()
+    );
+    println!(
+        "wrote {} run record(s) under {}",
+        records.len(),
+        out.join(records::RECORDS_DIR).display()
     );
     Ok(())
 }
@@ -321,7 +354,7 @@ mod tests {
     #[test]
     fn the_command_line_parses_the_documented_form() {
         let a = Args::try_parse_from(["csp-results", "runs/matrix", "--out", "results/"]).unwrap();
-        assert_eq!(a.runs, Path::new("runs/matrix"));
+        assert_eq!(a.runs, [Path::new("runs/matrix")]);
         assert_eq!(a.out, Path::new("results/"));
         assert_eq!(a.runs_per_task, 5);
         assert!(Args::try_parse_from(["csp-results"]).is_err());

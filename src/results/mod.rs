@@ -17,6 +17,8 @@
 //!   policies.rs  one exported CSP policy per family -> policies/ (benches/inference.rs
 //!                compiles the Rust in and loads the JSON into csp-runtime)
 //!   inference.rs the CSV benches/inference.rs writes -> the table's inference columns
+//!   records.rs   each tabulated run without its checkpoints -> runs/<family>/<setting>/
+//!                <policy>/seed<S>/ (read back like runs: the table outlives the run dirs)
 //! ```
 //!
 //! Why a summary file per run: evaluating and exporting is the expensive part (seconds to
@@ -33,6 +35,7 @@ pub mod curves;
 )]
 pub mod inference;
 pub mod policies;
+pub mod records;
 pub mod runs;
 pub mod summary;
 pub mod table;

@@ -4,7 +4,12 @@
 //! nothing here depends on the names: a run is any directory holding a `config.toml` (found
 //! at most [`MAX_DEPTH`] levels below the root), and its family, actor and seed are read from
 //! that file. A run directory given directly is a tree of one run.
+//!
+//! A run *record* (records.rs) is a run directory without its checkpoints: the table's inputs
+//! kept next to the results, so the table can be rebuilt once the run itself is gone. It is
+//! read like a run, its checkpoint and iterations coming from its summary.
 
+use super::summary::{RunSummary, SUMMARY_FILE};
 use anyhow::{Context, Result, bail};
 use csp_train::config::{PolicyKind, Setting, TrainConfig};
 use std::path::{Path, PathBuf};
@@ -21,13 +26,29 @@ pub struct Run {
     pub checkpoint: Option<String>,
     /// Iterations the newest checkpoint completed.
     pub iteration: usize,
+    /// A run record: no checkpoints, only the summary made from them (it cannot be evaluated
+    /// again).
+    pub record: bool,
 }
 
 impl Run {
-    /// Reads `dir/config.toml` and `dir/checkpoints/LATEST`.
+    /// Reads `dir/config.toml` and `dir/checkpoints/LATEST`, or for a record (no
+    /// `checkpoints/`, a `summary.json`) the summary's checkpoint.
     pub fn open(dir: &Path) -> Result<Run> {
         let config = TrainConfig::load(&dir.join("config.toml"))
             .with_context(|| format!("run {}", dir.display()))?;
+        let summary_path = dir.join(SUMMARY_FILE);
+        if !csp_train::checkpoint::checkpoints_dir(dir).exists() && summary_path.is_file() {
+            let s = RunSummary::load(&summary_path)
+                .with_context(|| format!("run record {}", dir.display()))?;
+            return Ok(Run {
+                dir: dir.to_path_buf(),
+                config,
+                checkpoint: Some(s.checkpoint),
+                iteration: s.trained_iterations,
+                record: true,
+            });
+        }
         let latest = csp_train::checkpoint::latest(dir)
             .with_context(|| format!("run {}: reading checkpoints/LATEST", dir.display()))?;
         let (checkpoint, iteration) = match latest {
@@ -54,6 +75,7 @@ impl Run {
             config,
             checkpoint,
             iteration,
+            record: false,
         })
     }
 
@@ -106,6 +128,91 @@ fn walk(dir: &Path, depth: usize, found: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// `runs` without the records that a run directory among them supersedes (same family,
+/// setting, actor and seed: the record would be rewritten from that run), each dropped one
+/// named on stderr.
+pub fn drop_superseded_records(runs: Vec<Run>) -> Vec<Run> {
+    let key = |r: &Run| {
+        (
+            r.config.env.clone(),
+            r.config.setting,
+            r.config.policy,
+            r.config.seed,
+        )
+    };
+    let live: Vec<(_, PathBuf)> = runs
+        .iter()
+        .filter(|r| !r.record)
+        .map(|r| (key(r), r.dir.clone()))
+        .collect();
+    runs.into_iter()
+        .filter(|r| {
+            let by = live.iter().find(|(k, _)| r.record && *k == key(r));
+            if let Some((_, dir)) = by {
+                eprintln!(
+                    "{}: record superseded by the run {}",
+                    r.dir.display(),
+                    dir.display()
+                );
+            }
+            by.is_none()
+        })
+        .collect()
+}
+
+/// Configuration fields allowed to differ between runs tabulated side by side: the seed, the
+/// actor (CSP against PEARL is the comparison) and the device the run happened to use.
+const VARYING_FIELDS: [&str; 3] = ["seed", "policy", "device"];
+
+/// The fields other than [`VARYING_FIELDS`] in which `a` and `b` differ, as
+/// `(field, a's value, b's value)`.
+pub fn config_differences(a: &TrainConfig, b: &TrainConfig) -> Vec<(String, String, String)> {
+    let fields = |c: &TrainConfig| match serde_json::to_value(c) {
+        Ok(serde_json::Value::Object(m)) => m,
+        _ => unreachable!("a TrainConfig serialises to a JSON object"),
+    };
+    let (a, b) = (fields(a), fields(b));
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let show =
+        |v: Option<&serde_json::Value>| v.map_or_else(|| "(absent)".into(), |v| v.to_string());
+    keys.into_iter()
+        .filter(|k| !VARYING_FIELDS.contains(&k.as_str()) && a.get(*k) != b.get(*k))
+        .map(|k| (k.clone(), show(a.get(k)), show(b.get(k))))
+        .collect()
+}
+
+/// Runs of one family and setting are averaged over seeds and CSP is compared with PEARL
+/// among them, so their configurations must agree but for [`VARYING_FIELDS`]; the error names
+/// the first pair of runs that does not and the fields they differ in.
+pub fn check_comparable(runs: &[(PathBuf, TrainConfig)]) -> Result<()> {
+    for (i, (a_dir, a)) in runs.iter().enumerate() {
+        let same_group =
+            |(_, b): &&(PathBuf, TrainConfig)| (&b.env, b.setting) == (&a.env, a.setting);
+        let Some((b_dir, b)) = runs[i + 1..].iter().find(same_group) else {
+            continue;
+        };
+        let diff = config_differences(a, b);
+        if !diff.is_empty() {
+            let list: Vec<String> = diff
+                .iter()
+                .map(|(k, x, y)| format!("`{k}` ({x} against {y})"))
+                .collect();
+            bail!(
+                "{} and {} (both {}, {} setting) differ in {}: the table would average or compare \
+                 them as one setting; keep runs of another configuration in another RUNS directory",
+                a_dir.display(),
+                b_dir.display(),
+                a.env,
+                setting_name(a.setting),
+                list.join(", ")
+            );
+        }
+    }
+    Ok(())
+}
+
 /// The spelling of an actor in paths, files and tables' keys.
 pub fn policy_name(p: PolicyKind) -> &'static str {
     match p {
@@ -146,5 +253,69 @@ mod tests {
         let one = discover(&root.path().join("a/mlp/seed1")).unwrap();
         assert_eq!(one, [root.path().join("a/mlp/seed1")]);
         assert!(discover(&root.path().join("missing")).is_err());
+    }
+
+    #[test]
+    fn a_run_supersedes_its_record_and_nothing_else() {
+        let config = |seed| {
+            let mut c =
+                csp_train::config::family_defaults("cartpole-fl-ood", Setting::Cpu).unwrap();
+            c.seed = seed;
+            c
+        };
+        let run = |dir: &str, seed, record| Run {
+            dir: PathBuf::from(dir),
+            config: config(seed),
+            checkpoint: Some("ckpt-000060".into()),
+            iteration: 60,
+            record,
+        };
+        let kept = drop_superseded_records(vec![
+            run("results/runs/s0", 0, true),
+            run("results/runs/s1", 1, true),
+            run("runs/new/s0", 0, false),
+            run("runs/new/s2", 2, false),
+        ]);
+        let dirs: Vec<&Path> = kept.iter().map(|r| r.dir.as_path()).collect();
+        assert_eq!(
+            dirs,
+            ["results/runs/s1", "runs/new/s0", "runs/new/s2"].map(Path::new)
+        );
+    }
+
+    #[test]
+    fn runs_tabulated_together_must_share_their_configuration() {
+        let base = csp_train::config::family_defaults("cartpole-fl-ood", Setting::Cpu).unwrap();
+        let mut pearl = base.clone();
+        (pearl.seed, pearl.policy) = (3, PolicyKind::Mlp);
+        assert!(config_differences(&base, &pearl).is_empty());
+        let mut capped = base.clone();
+        capped.log_prob_jacobian_eps = 1e-6;
+        capped.batch_size = 64;
+        let diff = config_differences(&base, &capped);
+        let fields: Vec<&str> = diff.iter().map(|d| d.0.as_str()).collect();
+        assert_eq!(fields, ["batch_size", "log_prob_jacobian_eps"]);
+        assert_eq!((diff[0].1.as_str(), diff[0].2.as_str()), ("128", "64"));
+
+        // Another family or setting is another group: no conflict.
+        let lunar = csp_train::config::family_defaults("lunarlander-params", Setting::Cpu).unwrap();
+        let paper = csp_train::config::family_defaults("cartpole-fl-ood", Setting::Paper).unwrap();
+        let dir = |s: &str| PathBuf::from(s);
+        let ok = [
+            (dir("cp/s0"), base.clone()),
+            (dir("lunar/s0"), lunar),
+            (dir("cp/paper"), paper),
+            (dir("cp/mlp3"), pearl),
+        ];
+        check_comparable(&ok).unwrap();
+        let mut bad = ok.to_vec();
+        bad.push((dir("cp/capped"), capped));
+        let err = check_comparable(&bad).unwrap_err().to_string();
+        assert!(
+            err.contains("cp/mlp3") && err.contains("cp/capped"),
+            "{err}"
+        );
+        assert!(err.contains("`batch_size` (128 against 64)"), "{err}");
+        assert!(err.contains("log_prob_jacobian_eps"), "{err}");
     }
 }

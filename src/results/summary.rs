@@ -184,6 +184,23 @@ pub fn export_path(run_dir: &Path, task: usize, ext: &str) -> PathBuf {
 /// (unless `cached_only`, which makes a missing or stale summary an error).
 pub fn summary(run: &Run, opts: &SummaryOptions, cached_only: bool) -> Result<(RunSummary, bool)> {
     let path = run.dir.join(SUMMARY_FILE);
+    if run.record {
+        let s = RunSummary::load(&path)?;
+        if !(s.format == SUMMARY_FORMAT && s.version == SUMMARY_VERSION && s.options == *opts) {
+            bail!(
+                "{}: this run record (no checkpoints) holds a summary of format {} version {} made \
+                 with {:?}, and {SUMMARY_FORMAT} version {SUMMARY_VERSION} with {:?} was asked for; \
+                 a record cannot be evaluated again: ask for its options, or summarise the run \
+                 directory it came from",
+                run.dir.display(),
+                s.format,
+                s.version,
+                s.options,
+                opts
+            );
+        }
+        return Ok((s, false));
+    }
     if path.is_file() {
         let old = RunSummary::load(&path);
         if let Ok(s) = &old
