@@ -148,13 +148,17 @@ fn run(args: &Args) -> Result<()> {
     }
     let mut summaries: Vec<(PathBuf, RunSummary)> = Vec::new();
     let mut metrics: Vec<(RunSummary, Metrics)> = Vec::new();
-    let mut used: Vec<(PathBuf, TrainConfig)> = Vec::new();
-    for run in runs::drop_superseded_records(candidates) {
+    let tabulated = runs::drop_superseded_records(candidates);
+    let configs: Vec<(PathBuf, TrainConfig)> = tabulated
+        .iter()
+        .map(|r| (r.dir.clone(), r.config.clone()))
+        .collect();
+    // Before any evaluation: a mixed set is refused in a second, not after minutes.
+    runs::check_comparable(&configs)?;
+    for run in &tabulated {
         let dir = &run.dir;
-        used.push((dir.clone(), run.config.clone()));
-        runs::check_comparable(&used)?;
         let started = Instant::now();
-        let (s, computed) = summary::summary(&run, &opts, args.cached_only)
+        let (s, computed) = summary::summary(run, &opts, args.cached_only)
             .with_context(|| format!("summarising {}", dir.display()))?;
         let how = if computed {
             format!("computed in {:.0} s", started.elapsed().as_secs_f64())
