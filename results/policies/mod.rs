@@ -153,7 +153,7 @@ pub const POLICIES: &[GeneratedPolicy] = &[
         family: "lunarlander-params",
         run: "runs/matrix/lunarlander-params/symbolic/seed0",
         test_task: 4,
-        flops: 41,
+        flops: 46,
         json: include_str!("lunarlander-params.json"),
         policy_f64: lunarlander_params_f64,
         policy_f32: lunarlander_params_f32,
