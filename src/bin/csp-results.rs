@@ -41,8 +41,9 @@ like runs, so the table can be rebuilt once the run directories are gone, and ne
 it (a run supersedes the record of the same family, setting, actor and seed):
 
   cargo run --release --bin csp-results -- results/runs --out results/ --cached-only
-  cargo run --release --features mujoco --bin csp-results -- results/runs runs/new --out results/ The
-table's inference columns come from OUT/inference.csv, which that benchmark writes: run the
+  cargo run --release --features mujoco --bin csp-results -- results/runs runs/new --out results/
+
+The table's inference columns come from OUT/inference.csv, which that benchmark writes: run the
 benchmark after this command, then this command again to fold the timings in.
 
 Runs of the MuJoCo families need a build with `--features mujoco` to be evaluated; their
@@ -57,7 +58,8 @@ struct Args {
     #[arg(value_name = "RUNS", required = true, num_args = 1..)]
     runs: Vec<PathBuf>,
 
-    /// Output directory for table.md, table.csv, curves/, curves.png and policies/
+    /// Output directory for table.md, table.csv, curves/, curves.png, policies/ and runs/
+    /// (the run records)
     #[arg(long, default_value = "results", value_name = "DIR")]
     out: PathBuf,
 
