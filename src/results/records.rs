@@ -49,8 +49,7 @@ pub fn write(out: &Path, tabulated: &[(PathBuf, RunSummary)]) -> Result<Vec<Path
     let root = out.join(RECORDS_DIR);
     if root.is_dir() {
         for old in runs::discover(&root)? {
-            let is_record = !csp_train::checkpoint::checkpoints_dir(&old).exists();
-            if is_record && !kept.iter().any(|k| same_dir(k, &old)) {
+            if runs::is_record(&old) && !kept.iter().any(|k| same_dir(k, &old)) {
                 std::fs::remove_dir_all(&old)
                     .with_context(|| format!("removing the stale record {}", old.display()))?;
                 eprintln!(

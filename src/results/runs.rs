@@ -37,9 +37,8 @@ impl Run {
     pub fn open(dir: &Path) -> Result<Run> {
         let config = TrainConfig::load(&dir.join("config.toml"))
             .with_context(|| format!("run {}", dir.display()))?;
-        let summary_path = dir.join(SUMMARY_FILE);
-        if !csp_train::checkpoint::checkpoints_dir(dir).exists() && summary_path.is_file() {
-            let s = RunSummary::load(&summary_path)
+        if is_record(dir) {
+            let s = RunSummary::load(&dir.join(SUMMARY_FILE))
                 .with_context(|| format!("run record {}", dir.display()))?;
             return Ok(Run {
                 dir: dir.to_path_buf(),
@@ -126,6 +125,11 @@ fn walk(dir: &Path, depth: usize, found: &mut Vec<PathBuf>) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Whether the run directory `dir` is a run record: no `checkpoints/`, a `summary.json`.
+pub fn is_record(dir: &Path) -> bool {
+    !csp_train::checkpoint::checkpoints_dir(dir).exists() && dir.join(SUMMARY_FILE).is_file()
 }
 
 /// `runs` without the records that a run directory among them supersedes (same family,

@@ -186,7 +186,7 @@ pub fn summary(run: &Run, opts: &SummaryOptions, cached_only: bool) -> Result<(R
     let path = run.dir.join(SUMMARY_FILE);
     if run.record {
         let s = RunSummary::load(&path)?;
-        if !(s.format == SUMMARY_FORMAT && s.version == SUMMARY_VERSION && s.options == *opts) {
+        if !s.is_current(run, opts) {
             bail!(
                 "{}: this run record (no checkpoints) holds a summary of format {} version {} made \
                  with {:?}, and {SUMMARY_FORMAT} version {SUMMARY_VERSION} with {:?} was asked for; \
