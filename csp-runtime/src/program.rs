@@ -3,7 +3,9 @@
 //! A [`Program`] is a tape of [`Instr`]uctions over one register file laid out as
 //! `[observations | constants | temporaries]`. Evaluating copies the observation into the first
 //! registers and runs the tape once, front to back: no recursion, no allocation, no branches but
-//! the instruction dispatch and the operators' own. The register file is allocated at compile
+//! the instruction dispatch and the operators' own, and no bounds checks: every operand is
+//! checked against the register file once, when the program is built ([`check_operands`]),
+//! which is the crate's only `unsafe`. The register file is allocated at compile
 //! time and lives in the program, which is why the evaluation methods take `&mut self`; for
 //! several threads, clone the program (it is small: a few hundred bytes for a pruned policy).
 //!
@@ -181,8 +183,9 @@ impl<T: Real> Program<T> {
         out_map: Vec<OutMap<T>>,
         regs: Vec<T>,
     ) -> Self {
-        let lanes = regs.iter().map(|&r| [r; LANES]).collect();
         let action_dim = out_map.len();
+        check_operands(&tape, &terms, regs.len(), action_dim);
+        let lanes = regs.iter().map(|&r| [r; LANES]).collect();
         Self {
             obs_dim,
             action_dim,
@@ -224,13 +227,17 @@ impl<T: Real> Program<T> {
         assert_eq!(obs.len(), self.obs_dim, "observation length");
         assert_eq!(action.len(), self.action_dim, "action length");
         self.regs[..self.obs_dim].copy_from_slice(obs);
-        run(
-            &self.tape,
-            &self.terms,
-            &self.out_map,
-            &mut self.regs,
-            action,
-        );
+        // SAFETY: `new` checked the tape against this register file and `action_dim` actions,
+        // and `action` has that length (asserted above).
+        unsafe {
+            run(
+                &self.tape,
+                &self.terms,
+                &self.out_map,
+                &mut self.regs,
+                action,
+            )
+        };
     }
 
     /// [`Program::act`] that reports wrong lengths, non-finite observations (nothing is
@@ -261,13 +268,17 @@ impl<T: Real> Program<T> {
                     self.lanes[i][l] = v;
                 }
             }
-            run(
-                &self.tape,
-                &self.terms,
-                &self.out_map,
-                &mut self.lanes,
-                &mut self.lane_out,
-            );
+            // SAFETY: `new` checked the tape against `regs.len() == lanes.len()` registers and
+            // `action_dim` actions, the length of `lane_out`.
+            unsafe {
+                run(
+                    &self.tape,
+                    &self.terms,
+                    &self.out_map,
+                    &mut self.lanes,
+                    &mut self.lane_out,
+                )
+            };
             for l in 0..k {
                 let row = &mut actions[(first + l) * a..(first + l + 1) * a];
                 for (j, slot) in row.iter_mut().enumerate() {
@@ -380,12 +391,86 @@ impl<T: Real> Pack<T> for [T; LANES] {
     }
 }
 
+/// Checks that every operand of the tape is in range: registers below `n_regs`, term spans
+/// inside `terms`, actions below `action_dim`. [`run`] relies on it to read and write the
+/// register file without bounds checks (they were about 15 % of its instructions), so a
+/// compiler bug that broke it is a panic here, when the program is built, never an
+/// out-of-bounds access. The tape, terms and register files never change after this.
+fn check_operands<T: Real>(
+    tape: &[Instr<T>],
+    terms: &[(T, Reg)],
+    n_regs: usize,
+    action_dim: usize,
+) {
+    let reg_ok = |r: Reg| (r as usize) < n_regs;
+    let span_ok = |start: u32, len: u32| {
+        (start as usize)
+            .checked_add(len as usize)
+            .is_some_and(|end| end <= terms.len())
+    };
+    assert!(
+        terms.iter().all(|t| reg_ok(t.1)),
+        "a term reads past the register file"
+    );
+    for ins in tape {
+        let ok = match *ins {
+            Instr::Lin {
+                dst, start, len, ..
+            }
+            | Instr::ApplyLin {
+                dst, start, len, ..
+            } => reg_ok(dst) && span_ok(start, len),
+            Instr::Affine { dst, src, .. }
+            | Instr::Apply { dst, src, .. }
+            | Instr::ApplyAffine { dst, src, .. } => reg_ok(dst) && reg_ok(src),
+            Instr::Mul { dst, a, b }
+            | Instr::Div { dst, a, b }
+            | Instr::Product { dst, a, b }
+            | Instr::Quotient { dst, a, b } => reg_ok(dst) && reg_ok(a) && reg_ok(b),
+            Instr::Cond { dst, a, b, c } => reg_ok(dst) && reg_ok(a) && reg_ok(b) && reg_ok(c),
+            Instr::Out { action, src } | Instr::OutAffine { action, src, .. } => {
+                (action as usize) < action_dim && reg_ok(src)
+            }
+            Instr::OutLin {
+                action, start, len, ..
+            } => (action as usize) < action_dim && span_ok(start, len),
+        };
+        assert!(ok, "instruction {ins:?} has an operand out of range");
+    }
+}
+
+/// The register file (or the actions) during [`run`], indexed without bounds checks.
+struct Regs<'a, P>(&'a mut [P]);
+
+/// `values[i]` without a bounds check, for the slices [`check_operands`] checked the tape
+/// against (the register file, `out_map`), within [`run`] (whose contract that is).
+#[inline(always)]
+fn at<P: Copy>(values: &[P], i: Reg) -> P {
+    debug_assert!((i as usize) < values.len());
+    // SAFETY: every operand of the tape is below the length of the slice it indexes
+    // (`check_operands`, when the program was built; `run`'s contract).
+    unsafe { *values.get_unchecked(i as usize) }
+}
+
+impl<P: Copy> Regs<'_, P> {
+    #[inline(always)]
+    fn get(&self, r: Reg) -> P {
+        at(self.0, r)
+    }
+    #[inline(always)]
+    fn set(&mut self, r: Reg, v: P) {
+        debug_assert!((r as usize) < self.0.len());
+        // SAFETY: as in `get`.
+        unsafe { *self.0.get_unchecked_mut(r as usize) = v }
+    }
+}
+
 /// `bias + w_0*r_0 + w_1*r_1 + ...`, in order.
 #[inline(always)]
-fn linear<T: Real, P: Pack<T>>(terms: &[(T, Reg)], bias: T, regs: &[P]) -> P {
+fn linear<T: Real, P: Pack<T>>(terms: &[(T, Reg)], bias: T, regs: &Regs<'_, P>) -> P {
     let mut acc = P::splat(bias);
     for &(w, r) in terms {
-        acc = acc.zip(regs[r as usize], |a, x| a + w * x);
+        acc = acc.zip(regs.get(r), |a, x| a + w * x);
     }
     acc
 }
@@ -402,15 +487,31 @@ fn transform<T: Real, P: Pack<T>>(f: P, map: OutMap<T>) -> P {
 }
 
 /// Runs the tape once. `regs` holds the observation in its first registers.
+///
+/// # Safety
+/// `tape` and `terms` must have passed [`check_operands`] for `regs.len()` registers and
+/// `out.len() == out_map.len()` actions: operands are not bounds-checked here.
 #[inline(always)]
-fn run<T: Real, P: Pack<T>>(
+unsafe fn run<T: Real, P: Pack<T>>(
     tape: &[Instr<T>],
     terms: &[(T, Reg)],
     out_map: &[OutMap<T>],
     regs: &mut [P],
     out: &mut [P],
 ) {
-    let span = |start: u32, len: u32| &terms[start as usize..(start + len) as usize];
+    let mut regs = Regs(regs);
+    let mut out = Regs(out);
+    let span = |start: u32, len: u32| {
+        let range = start as usize..(start + len) as usize;
+        debug_assert!(range.end <= terms.len());
+        // SAFETY: `check_operands` proved every span of the tape inside `terms` (the
+        // function's contract).
+        unsafe { terms.get_unchecked(range) }
+    };
+    let emit = |out: &mut Regs<'_, P>, action: u32, f: P| {
+        // `out_map` has one entry per action, like `out`.
+        out.set(action, transform(f, at(out_map, action)));
+    };
     for ins in tape {
         match *ins {
             Instr::Lin {
@@ -418,12 +519,15 @@ fn run<T: Real, P: Pack<T>>(
                 start,
                 len,
                 bias,
-            } => regs[dst as usize] = linear(span(start, len), bias, regs),
+            } => {
+                let v = linear(span(start, len), bias, &regs);
+                regs.set(dst, v);
+            }
             Instr::Affine { dst, src, w, bias } => {
-                regs[dst as usize] = regs[src as usize].map(|x| bias + w * x);
+                regs.set(dst, regs.get(src).map(|x| bias + w * x));
             }
             Instr::Apply { op, dst, src } => {
-                regs[dst as usize] = regs[src as usize].map(|x| op.apply(x));
+                regs.set(dst, regs.get(src).map(|x| op.apply(x)));
             }
             Instr::ApplyAffine {
                 op,
@@ -431,7 +535,7 @@ fn run<T: Real, P: Pack<T>>(
                 src,
                 w,
                 bias,
-            } => regs[dst as usize] = regs[src as usize].map(|x| op.apply(bias + w * x)),
+            } => regs.set(dst, regs.get(src).map(|x| op.apply(bias + w * x))),
             Instr::ApplyLin {
                 op,
                 dst,
@@ -439,46 +543,37 @@ fn run<T: Real, P: Pack<T>>(
                 len,
                 bias,
             } => {
-                regs[dst as usize] = linear(span(start, len), bias, regs).map(|x| op.apply(x));
+                let v = linear(span(start, len), bias, &regs).map(|x| op.apply(x));
+                regs.set(dst, v);
             }
             Instr::Mul { dst, a, b } => {
-                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], ops::mul);
+                regs.set(dst, regs.get(a).zip(regs.get(b), ops::mul));
             }
             Instr::Div { dst, a, b } => {
-                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], ops::div);
+                regs.set(dst, regs.get(a).zip(regs.get(b), ops::div));
             }
             Instr::Product { dst, a, b } => {
-                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], |x, y| x * y);
+                regs.set(dst, regs.get(a).zip(regs.get(b), |x, y| x * y));
             }
             Instr::Quotient { dst, a, b } => {
-                regs[dst as usize] = regs[a as usize].zip(regs[b as usize], |x, y| x / y);
+                regs.set(dst, regs.get(a).zip(regs.get(b), |x, y| x / y));
             }
             Instr::Cond { dst, a, b, c } => {
-                regs[dst as usize] =
-                    regs[a as usize].zip3(regs[b as usize], regs[c as usize], ops::cond);
+                regs.set(dst, regs.get(a).zip3(regs.get(b), regs.get(c), ops::cond));
             }
-            Instr::Out { action, src } => {
-                let i = action as usize;
-                out[i] = transform(regs[src as usize], out_map[i]);
-            }
+            Instr::Out { action, src } => emit(&mut out, action, regs.get(src)),
             Instr::OutAffine {
                 action,
                 src,
                 w,
                 bias,
-            } => {
-                let i = action as usize;
-                out[i] = transform(regs[src as usize].map(|x| bias + w * x), out_map[i]);
-            }
+            } => emit(&mut out, action, regs.get(src).map(|x| bias + w * x)),
             Instr::OutLin {
                 action,
                 start,
                 len,
                 bias,
-            } => {
-                let i = action as usize;
-                out[i] = transform(linear(span(start, len), bias, regs), out_map[i]);
-            }
+            } => emit(&mut out, action, linear(span(start, len), bias, &regs)),
         }
     }
 }
@@ -511,5 +606,63 @@ impl<T> Instr<T> {
             Instr::Out { src, .. } | Instr::OutAffine { src, .. } => *src = f(*src),
             Instr::OutLin { .. } => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alloc::vec;
+
+    /// `x0 + x1` into action 0, over two observation registers, as the compiler would emit it.
+    fn program(tape: Vec<Instr<f64>>, terms: Vec<(f64, Reg)>) -> Program<f64> {
+        Program::new(2, tape, terms, vec![OutMap::Tanh], vec![0.0; 2])
+    }
+
+    #[test]
+    fn an_in_range_tape_is_accepted() {
+        let mut p = program(
+            vec![Instr::OutLin {
+                action: 0,
+                start: 0,
+                len: 2,
+                bias: 0.0,
+            }],
+            vec![(1.0, 0), (1.0, 1)],
+        );
+        let mut a = [0.0];
+        p.act(&[0.25, 0.5], &mut a);
+        assert_eq!(a[0], libm::tanh(0.75));
+    }
+
+    // Each operand `run` reads unchecked is checked when the program is built.
+    #[test]
+    #[should_panic(expected = "operand out of range")]
+    fn a_register_past_the_file_is_refused() {
+        program(vec![Instr::Out { action: 0, src: 2 }], vec![]);
+    }
+
+    #[test]
+    #[should_panic(expected = "operand out of range")]
+    fn an_action_past_the_outputs_is_refused() {
+        program(vec![Instr::Out { action: 1, src: 0 }], vec![]);
+    }
+
+    #[test]
+    #[should_panic(expected = "operand out of range")]
+    fn a_span_past_the_terms_is_refused() {
+        let tape = vec![Instr::Lin {
+            dst: 1,
+            start: 1,
+            len: 1,
+            bias: 0.0,
+        }];
+        program(tape, vec![(1.0, 0)]);
+    }
+
+    #[test]
+    #[should_panic(expected = "reads past the register file")]
+    fn a_term_past_the_file_is_refused() {
+        program(vec![], vec![(1.0, 5)]);
     }
 }
