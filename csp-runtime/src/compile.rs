@@ -13,7 +13,9 @@
 //!      instruction; `1*e + 0` is the register of `e` and `id(e)` is `e`.
 //!    - *Fusion.* A linear combination read by a one-argument operator or by an output is
 //!      computed by that instruction (`Instr::ApplyLin`, `Instr::OutAffine`, ... in
-//!      `program.rs`): one dispatch and one register round trip less per operator.
+//!      `program.rs`): one dispatch and one register round trip less per operator. So is a
+//!      one-term combination `bias + w*v` read by a two- or three-argument operator (each of
+//!      their operands is a `Src`, a plain value being `-0 + 1*v`).
 //! 2. **Scheduling.** Nodes are ordered by level (leaves are level 0, a node is one above its
 //!    deepest operand), stably, across all actions. A single state is otherwise a few chains of
 //!    dependent transcendental calls, evaluated one after the other; side by side on the tape,
@@ -31,7 +33,7 @@ use crate::error::PolicyError;
 use crate::expr::Expr;
 use crate::ops::{Op, Real};
 use crate::policy::Policy;
-use crate::program::{Instr, OutMap, Program, Reg, Unary};
+use crate::program::{Instr, OutMap, Program, Reg, Src, Unary};
 use alloc::vec::Vec;
 
 /// A value while compiling: a known constant, an observation, or a node's result.
@@ -53,17 +55,38 @@ enum Input<T> {
     Lin { terms: Vec<(T, Val<T>)>, bias: T },
 }
 
+/// An operand of a two- or three-argument operator, `bias + w*src`, computed by the operator's
+/// instruction. A plain value is `-0 + 1*v`, which is `v` bit for bit (`1*x` is `x`, and so
+/// is `-0 + x` for every `x`, zeros included).
+#[derive(Clone, Copy, Debug)]
+struct Operand<T> {
+    src: Val<T>,
+    w: T,
+    bias: T,
+}
+
+impl<T: Real> Operand<T> {
+    fn plain(src: Val<T>) -> Self {
+        Self {
+            src,
+            w: T::ONE,
+            bias: -T::ZERO,
+        }
+    }
+}
+
 /// What a node computes.
 #[derive(Clone, Debug)]
 enum Kind<T> {
-    /// A linear combination read by a two- or three-argument operator (not fused).
+    /// A linear combination of several terms read by a two- or three-argument operator (not
+    /// fused), or read where no operator is (`id`).
     Linear(Input<T>),
     Apply(Unary, Input<T>),
-    Mul(Val<T>, Val<T>),
-    Div(Val<T>, Val<T>),
-    Product(Val<T>, Val<T>),
-    Quotient(Val<T>, Val<T>),
-    Cond(Val<T>, Val<T>, Val<T>),
+    Mul(Operand<T>, Operand<T>),
+    Div(Operand<T>, Operand<T>),
+    Product(Operand<T>, Operand<T>),
+    Quotient(Operand<T>, Operand<T>),
+    Cond(Operand<T>, Operand<T>, Operand<T>),
     Out(u32, Input<T>),
 }
 
@@ -82,13 +105,13 @@ impl<T: Copy> Kind<T> {
         match self {
             Kind::Linear(i) | Kind::Apply(_, i) | Kind::Out(_, i) => i.for_each(f),
             Kind::Mul(a, b) | Kind::Div(a, b) | Kind::Product(a, b) | Kind::Quotient(a, b) => {
-                f(*a);
-                f(*b);
+                f(a.src);
+                f(b.src);
             }
             Kind::Cond(a, b, c) => {
-                f(*a);
-                f(*b);
-                f(*c);
+                f(a.src);
+                f(b.src);
+                f(c.src);
             }
         }
     }
@@ -129,23 +152,33 @@ impl<T: Real> Lowering<T> {
                     let i = self.input(&args[0]);
                     return self.push(Kind::Apply(u, i));
                 }
-                let a = self.value(&args[0]);
-                let b = self.value(&args[1]);
+                let a = self.operand(&args[0]);
+                let b = self.operand(&args[1]);
                 let k = match op {
                     Op::Mul => Kind::Mul(a, b),
                     Op::Div => Kind::Div(a, b),
-                    _ => Kind::Cond(a, b, self.value(&args[2])),
+                    _ => Kind::Cond(a, b, self.operand(&args[2])),
                 };
                 self.push(k)
             }
             Expr::Product(x, y) => {
-                let (a, b) = (self.value(x), self.value(y));
+                let (a, b) = (self.operand(x), self.operand(y));
                 self.push(Kind::Product(a, b))
             }
             Expr::Quotient(x, y) => {
-                let (a, b) = (self.value(x), self.value(y));
+                let (a, b) = (self.operand(x), self.operand(y));
                 self.push(Kind::Quotient(a, b))
             }
+        }
+    }
+
+    /// `e` as an argument of a two- or three-argument operator: a linear combination of one
+    /// term is fused into the operator's instruction, one of several is a node of its own.
+    fn operand(&mut self, e: &Expr) -> Operand<T> {
+        match self.input(e) {
+            Input::Val(v) => Operand::plain(v),
+            Input::Affine { src, w, bias } => Operand { src, w, bias },
+            lin @ Input::Lin { .. } => Operand::plain(self.push(Kind::Linear(lin))),
         }
     }
 
@@ -240,6 +273,14 @@ impl<T: Real> Emitter<T> {
         }
     }
 
+    fn src(&mut self, o: Operand<T>) -> Src<T> {
+        Src {
+            reg: self.reg(o.src),
+            w: o.w,
+            bias: o.bias,
+        }
+    }
+
     fn input(&mut self, i: &Input<T>) -> In<T> {
         match i {
             Input::Val(v) => In::Reg(self.reg(*v)),
@@ -327,7 +368,7 @@ impl<T: Real> Emitter<T> {
                 }
             }
             Kind::Mul(a, b) | Kind::Div(a, b) | Kind::Product(a, b) | Kind::Quotient(a, b) => {
-                let (a, b) = (self.reg(*a), self.reg(*b));
+                let (a, b) = (self.src(*a), self.src(*b));
                 let dst = self.dst(node, kind);
                 match kind {
                     Kind::Mul(..) => Instr::Mul { dst, a, b },
@@ -337,7 +378,7 @@ impl<T: Real> Emitter<T> {
                 }
             }
             Kind::Cond(a, b, c) => {
-                let (a, b, c) = (self.reg(*a), self.reg(*b), self.reg(*c));
+                let (a, b, c) = (self.src(*a), self.src(*b), self.src(*c));
                 let dst = self.dst(node, kind);
                 Instr::Cond { dst, a, b, c }
             }

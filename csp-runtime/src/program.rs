@@ -11,8 +11,9 @@
 //!
 //! The instruction set follows the network's shape: every operator reads linear combinations of
 //! earlier values, so an operator instruction may compute its argument's linear combination
-//! itself ([`Instr::ApplyAffine`], [`Instr::ApplyLin`], and the same for the outputs), which
-//! saves a dispatch and a round trip through the register file per operator. How the compiler
+//! itself ([`Instr::ApplyAffine`], [`Instr::ApplyLin`], and the same for the outputs), and a
+//! two- or three-argument instruction computes its one-term operands ([`Src`]), which saves a
+//! dispatch and a round trip through the register file per operator. How the compiler
 //! orders the tape (independent work side by side) is in [`crate::compile`].
 //!
 //! [`Program::act`] panics on slices of the wrong length, like `copy_from_slice`;
@@ -53,6 +54,15 @@ impl Unary {
     }
 }
 
+/// An operand of a two- or three-argument instruction: `bias + w * regs[reg]`. A plain
+/// register is `w = 1, bias = -0`, which reads it bit for bit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Src<T> {
+    pub(crate) reg: Reg,
+    pub(crate) w: T,
+    pub(crate) bias: T,
+}
+
 /// One instruction. Each performs exactly the floating-point operations of the tree evaluator
 /// for its node(s), in the same order. `start, len` index the program's shared term list.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,18 +75,9 @@ pub(crate) enum Instr<T> {
         bias: T,
     },
     /// `dst = bias + w*src`: a linear combination of one term.
-    Affine {
-        dst: Reg,
-        src: Reg,
-        w: T,
-        bias: T,
-    },
+    Affine { dst: Reg, src: Reg, w: T, bias: T },
     /// `dst = op(src)`.
-    Apply {
-        op: Unary,
-        dst: Reg,
-        src: Reg,
-    },
+    Apply { op: Unary, dst: Reg, src: Reg },
     /// `dst = op(bias + w*src)`.
     ApplyAffine {
         op: Unary,
@@ -94,41 +95,22 @@ pub(crate) enum Instr<T> {
         bias: T,
     },
     /// Regularized `mul`.
-    Mul {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Mul { dst: Reg, a: Src<T>, b: Src<T> },
     /// Regularized `div`.
-    Div {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Div { dst: Reg, a: Src<T>, b: Src<T> },
     /// Exact `a * b`.
-    Product {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Product { dst: Reg, a: Src<T>, b: Src<T> },
     /// Exact `a / b`.
-    Quotient {
-        dst: Reg,
-        a: Reg,
-        b: Reg,
-    },
+    Quotient { dst: Reg, a: Src<T>, b: Src<T> },
     Cond {
         dst: Reg,
-        a: Reg,
-        b: Reg,
-        c: Reg,
+        a: Src<T>,
+        b: Src<T>,
+        c: Src<T>,
     },
     /// `out[action] = transform(src)`, the output transform of [`crate::policy::output_transform`]
     /// with the action's bounds ([`OutMap`]).
-    Out {
-        action: u32,
-        src: Reg,
-    },
+    Out { action: u32, src: Reg },
     /// `out[action] = transform(bias + w*src)`.
     OutAffine {
         action: u32,
@@ -426,8 +408,10 @@ fn check_operands<T: Real>(
             Instr::Mul { dst, a, b }
             | Instr::Div { dst, a, b }
             | Instr::Product { dst, a, b }
-            | Instr::Quotient { dst, a, b } => reg_ok(dst) && reg_ok(a) && reg_ok(b),
-            Instr::Cond { dst, a, b, c } => reg_ok(dst) && reg_ok(a) && reg_ok(b) && reg_ok(c),
+            | Instr::Quotient { dst, a, b } => reg_ok(dst) && reg_ok(a.reg) && reg_ok(b.reg),
+            Instr::Cond { dst, a, b, c } => {
+                reg_ok(dst) && reg_ok(a.reg) && reg_ok(b.reg) && reg_ok(c.reg)
+            }
             Instr::Out { action, src } | Instr::OutAffine { action, src, .. } => {
                 (action as usize) < action_dim && reg_ok(src)
             }
@@ -456,6 +440,14 @@ impl<P: Copy> Regs<'_, P> {
     #[inline(always)]
     fn get(&self, r: Reg) -> P {
         at(self.0, r)
+    }
+    /// The operand `s`: `bias + w * regs[reg]`.
+    #[inline(always)]
+    fn src<T: Real>(&self, s: Src<T>) -> P
+    where
+        P: Pack<T>,
+    {
+        self.get(s.reg).map(|x| s.bias + s.w * x)
     }
     #[inline(always)]
     fn set(&mut self, r: Reg, v: P) {
@@ -547,19 +539,19 @@ unsafe fn run<T: Real, P: Pack<T>>(
                 regs.set(dst, v);
             }
             Instr::Mul { dst, a, b } => {
-                regs.set(dst, regs.get(a).zip(regs.get(b), ops::mul));
+                regs.set(dst, regs.src(a).zip(regs.src(b), ops::mul));
             }
             Instr::Div { dst, a, b } => {
-                regs.set(dst, regs.get(a).zip(regs.get(b), ops::div));
+                regs.set(dst, regs.src(a).zip(regs.src(b), ops::div));
             }
             Instr::Product { dst, a, b } => {
-                regs.set(dst, regs.get(a).zip(regs.get(b), |x, y| x * y));
+                regs.set(dst, regs.src(a).zip(regs.src(b), |x, y| x * y));
             }
             Instr::Quotient { dst, a, b } => {
-                regs.set(dst, regs.get(a).zip(regs.get(b), |x, y| x / y));
+                regs.set(dst, regs.src(a).zip(regs.src(b), |x, y| x / y));
             }
             Instr::Cond { dst, a, b, c } => {
-                regs.set(dst, regs.get(a).zip3(regs.get(b), regs.get(c), ops::cond));
+                regs.set(dst, regs.src(a).zip3(regs.src(b), regs.src(c), ops::cond));
             }
             Instr::Out { action, src } => emit(&mut out, action, regs.get(src)),
             Instr::OutAffine {
@@ -594,14 +586,14 @@ impl<T> Instr<T> {
             | Instr::Product { dst, a, b }
             | Instr::Quotient { dst, a, b } => {
                 *dst = f(*dst);
-                *a = f(*a);
-                *b = f(*b);
+                a.reg = f(a.reg);
+                b.reg = f(b.reg);
             }
             Instr::Cond { dst, a, b, c } => {
                 *dst = f(*dst);
-                *a = f(*a);
-                *b = f(*b);
-                *c = f(*c);
+                a.reg = f(a.reg);
+                b.reg = f(b.reg);
+                c.reg = f(c.reg);
             }
             Instr::Out { src, .. } | Instr::OutAffine { src, .. } => *src = f(*src),
             Instr::OutLin { .. } => {}

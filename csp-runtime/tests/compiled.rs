@@ -202,6 +202,25 @@ fn constants_fold_and_leaves_cost_no_instruction() {
     // A whole constant formula is just the output instruction.
     let p = Policy::parse("version: 1\nobs x0\na0 = tanh(exp(cos(0.5)))\n").unwrap();
     assert_eq!(p.compile::<f32>().unwrap().n_instructions(), 1);
+    // Two- and three-argument operators compute their one-term operands: mul, then the output.
+    let p =
+        Policy::parse("version: 1\nobs x0\nobs x1\na0 = tanh(mul(0.5*x0 + 1, 2*x1))\n").unwrap();
+    assert_eq!(p.compile::<f64>().unwrap().n_instructions(), 2);
+}
+
+#[test]
+fn plain_operands_read_a_negative_zero_as_it_is() {
+    // A plain operand of a two-argument instruction is computed as `-0 + 1*v`, which keeps the
+    // sign of a zero: `1 / -0` is `-inf` in the tree evaluator, so the action is -1 in both.
+    let p = Policy::parse("version: 1\nobs x0\nobs x1\na0 = tanh(x1 / x0)\n").unwrap();
+    for obs in [[-0.0, 1.0], [0.0, 1.0]] {
+        let mut tree = [0.0];
+        p.act_reference(&obs, &mut tree);
+        let mut tape = [0.0];
+        p.compile::<f64>().unwrap().act(&obs, &mut tape);
+        assert_eq!(tape, tree);
+        assert_eq!(tape[0], if obs[0].is_sign_negative() { -1.0 } else { 1.0 });
+    }
 }
 
 #[test]
