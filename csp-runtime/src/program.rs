@@ -494,7 +494,7 @@ unsafe fn run<T: Real, P: Pack<T>>(
     let mut regs = Regs(regs);
     let mut out = Regs(out);
     let span = |start: u32, len: u32| {
-        let range = start as usize..(start + len) as usize;
+        let range = start as usize..start as usize + len as usize;
         debug_assert!(range.end <= terms.len());
         // SAFETY: `check_operands` proved every span of the tape inside `terms` (the
         // function's contract).
