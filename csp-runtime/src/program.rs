@@ -423,7 +423,8 @@ fn check_operands<T: Real>(
     }
 }
 
-/// The register file (or the actions) during [`run`], indexed without bounds checks.
+/// The register file (or the actions) during [`run`], indexed without bounds checks. Made only
+/// in [`run`], over the slices of its safety contract.
 struct Regs<'a, P>(&'a mut [P]);
 
 /// `values[i]` without a bounds check, for the slices [`check_operands`] checked the tape
@@ -452,7 +453,7 @@ impl<P: Copy> Regs<'_, P> {
     #[inline(always)]
     fn set(&mut self, r: Reg, v: P) {
         debug_assert!((r as usize) < self.0.len());
-        // SAFETY: as in `get`.
+        // SAFETY: as in `at`.
         unsafe { *self.0.get_unchecked_mut(r as usize) = v }
     }
 }
