@@ -115,7 +115,7 @@ fn walker2d_params_f32(obs: &[f32], action: &mut [f32]) {
 pub const POLICIES: &[GeneratedPolicy] = &[
     GeneratedPolicy {
         family: "cartpole-fl-ood",
-        run: "runs/matrix/cartpole-fl-ood/symbolic/seed0",
+        run: "results/runs/cartpole-fl-ood/cpu/symbolic/seed0",
         test_task: 4,
         flops: 12,
         json: include_str!("cartpole-fl-ood.json"),
@@ -124,7 +124,7 @@ pub const POLICIES: &[GeneratedPolicy] = &[
     },
     GeneratedPolicy {
         family: "cheetah-vel-ood",
-        run: "runs/matrix/cheetah-vel-ood/symbolic/seed0",
+        run: "results/runs/cheetah-vel-ood/cpu/symbolic/seed0",
         test_task: 7,
         flops: 142,
         json: include_str!("cheetah-vel-ood.json"),
@@ -133,7 +133,7 @@ pub const POLICIES: &[GeneratedPolicy] = &[
     },
     GeneratedPolicy {
         family: "hopper-params",
-        run: "runs/matrix/hopper-params/symbolic/seed0",
+        run: "results/runs/hopper-params/cpu/symbolic/seed0",
         test_task: 4,
         flops: 79,
         json: include_str!("hopper-params.json"),
@@ -142,7 +142,7 @@ pub const POLICIES: &[GeneratedPolicy] = &[
     },
     GeneratedPolicy {
         family: "invdoublependulum-params",
-        run: "runs/matrix/invdoublependulum-params/symbolic/seed0",
+        run: "results/runs/invdoublependulum-params/cpu/symbolic/seed0",
         test_task: 4,
         flops: 9,
         json: include_str!("invdoublependulum-params.json"),
@@ -151,7 +151,7 @@ pub const POLICIES: &[GeneratedPolicy] = &[
     },
     GeneratedPolicy {
         family: "lunarlander-params",
-        run: "runs/matrix/lunarlander-params/symbolic/seed0",
+        run: "results/runs/lunarlander-params/cpu/symbolic/seed0",
         test_task: 4,
         flops: 46,
         json: include_str!("lunarlander-params.json"),
@@ -160,7 +160,7 @@ pub const POLICIES: &[GeneratedPolicy] = &[
     },
     GeneratedPolicy {
         family: "walker2d-params",
-        run: "runs/matrix/walker2d-params/symbolic/seed0",
+        run: "results/runs/walker2d-params/cpu/symbolic/seed0",
         test_task: 4,
         flops: 95,
         json: include_str!("walker2d-params.json"),
