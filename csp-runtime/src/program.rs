@@ -375,9 +375,9 @@ impl<T: Real> Pack<T> for [T; LANES] {
 
 /// Checks that every operand of the tape is in range: registers below `n_regs`, term spans
 /// inside `terms`, actions below `action_dim`. [`run`] relies on it to read and write the
-/// register file without bounds checks (they were about 15 % of its instructions), so a
-/// compiler bug that broke it is a panic here, when the program is built, never an
-/// out-of-bounds access. The tape, terms and register files never change after this.
+/// register file without bounds checks, so a compiler bug that broke it is a panic here, when
+/// the program is built, never an out-of-bounds access. The tape, terms and register files
+/// never change after this.
 fn check_operands<T: Real>(
     tape: &[Instr<T>],
     terms: &[(T, Reg)],
