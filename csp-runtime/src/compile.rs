@@ -78,8 +78,8 @@ impl<T: Real> Operand<T> {
 /// What a node computes.
 #[derive(Clone, Debug)]
 enum Kind<T> {
-    /// A linear combination of several terms read by a two- or three-argument operator (not
-    /// fused), or read where no operator is (`id`).
+    /// A linear combination not fused into its reader: one of several terms read by a two- or
+    /// three-argument operator, or one no operator reads (the argument of `id`).
     Linear(Input<T>),
     Apply(Unary, Input<T>),
     Mul(Operand<T>, Operand<T>),
