@@ -395,30 +395,27 @@ fn check_operands<T: Real>(
         "a term reads past the register file"
     );
     for ins in tape {
-        let ok = match *ins {
-            Instr::Lin {
-                dst, start, len, ..
-            }
-            | Instr::ApplyLin {
-                dst, start, len, ..
-            } => reg_ok(dst) && span_ok(start, len),
-            Instr::Affine { dst, src, .. }
-            | Instr::Apply { dst, src, .. }
-            | Instr::ApplyAffine { dst, src, .. } => reg_ok(dst) && reg_ok(src),
-            Instr::Mul { dst, a, b }
-            | Instr::Div { dst, a, b }
-            | Instr::Product { dst, a, b }
-            | Instr::Quotient { dst, a, b } => reg_ok(dst) && reg_ok(a.reg) && reg_ok(b.reg),
-            Instr::Cond { dst, a, b, c } => {
-                reg_ok(dst) && reg_ok(a.reg) && reg_ok(b.reg) && reg_ok(c.reg)
-            }
-            Instr::Out { action, src } | Instr::OutAffine { action, src, .. } => {
-                (action as usize) < action_dim && reg_ok(src)
-            }
-            Instr::OutLin {
-                action, start, len, ..
-            } => (action as usize) < action_dim && span_ok(start, len),
-        };
+        // Registers: every one `map_registers` visits (its one list of them per instruction).
+        let regs_ok = core::cell::Cell::new(true);
+        let mut visited = *ins;
+        visited.map_registers(|r| {
+            regs_ok.set(regs_ok.get() && reg_ok(r));
+            r
+        });
+        let ok = regs_ok.get()
+            && match *ins {
+                Instr::Lin { start, len, .. } | Instr::ApplyLin { start, len, .. } => {
+                    span_ok(start, len)
+                }
+                Instr::Out { action, .. } | Instr::OutAffine { action, .. } => {
+                    (action as usize) < action_dim
+                }
+                Instr::OutLin {
+                    action, start, len, ..
+                } => (action as usize) < action_dim && span_ok(start, len),
+                // The others have no term span and no action.
+                _ => true,
+            };
         assert!(ok, "instruction {ins:?} has an operand out of range");
     }
 }
