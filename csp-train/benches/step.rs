@@ -30,6 +30,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
+/// The allocator of the `csp-train` binary (see its main.rs), so the bench times what runs.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// PyTorch ms per step (1 thread, 2 threads), spec section 10.
 const TORCH_CARTPOLE: (f64, f64) = (282.0, 212.0);
 const TORCH_HOPPER: (f64, f64) = (609.0, 399.0);

@@ -10,13 +10,17 @@
 //!   not being trained there), never the weight gradients;
 //! * targets: the forward pass alone.
 //!
+//! The twin critics' work within a step is independent, so [`join`] runs each pair of
+//! computations concurrently on the CPU: on these sizes one critic's matrix products and
+//! elementwise ops cannot keep two cores busy, two critics side by side can.
+//!
 //! The backward pass is checked against independently computed numbers
 //! (`tools/reference_numbers.py`) and against finite differences.
 
 use crate::nn::Init;
 use crate::params::ParamStore;
 use anyhow::Result;
-use candle_core::{Tensor, Var};
+use candle_core::{Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 
 /// One Q network: ReLU MLP `in -> hidden... -> 1`, weights `[in, out]`.
@@ -195,11 +199,30 @@ impl TwinCritic {
 
     /// `min(Q1', Q2')(x)` of the targets.
     pub fn target_min(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(self
-            .q1_target
-            .forward(x)?
-            .minimum(&self.q2_target.forward(x)?)?)
+        let (a, b) = join(
+            x.device(),
+            || self.q1_target.forward(x),
+            || self.q2_target.forward(x),
+        )?;
+        Ok(a.minimum(&b)?)
     }
+}
+
+/// Runs two independent computations, concurrently on rayon's pool when `dev` is the CPU (in
+/// order elsewhere: a GPU has its own parallelism and one stream). The results do not depend
+/// on the schedule: every operation computes the same numbers on whichever thread runs it
+/// (gemm splits a product by its shape, not by who is free), so runs stay reproducible.
+pub fn join<A: Send, B: Send>(
+    dev: &Device,
+    a: impl FnOnce() -> Result<A> + Send,
+    b: impl FnOnce() -> Result<B> + Send,
+) -> Result<(A, B)> {
+    let (ra, rb) = if dev.is_cpu() {
+        rayon::join(a, b)
+    } else {
+        (a(), b())
+    };
+    Ok((ra?, rb?))
 }
 
 #[cfg(test)]

@@ -10,6 +10,15 @@ use csp_train::trainer::{Trainer, device};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 
+/// mimalloc rather than glibc's malloc: candle allocates a fresh buffer for every tensor op,
+/// and a gradient step frees and reallocates tens of megabytes in buffers of a few MB. glibc
+/// hands those back to the kernel (mmap'd chunks, trimmed thread arenas), so each step paid
+/// for page faults on memory it had just freed; mimalloc keeps it. Measured with
+/// `cargo bench -p csp-train --bench step` (which uses the same allocator): about 15% faster
+/// steps at paper sizes on one thread.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Trains contextual symbolic policies (CSP) with candle.
 ///
 /// With no sub-command, trains a new run: `csp-train --env cartpole-fl-ood --out runs/cp`

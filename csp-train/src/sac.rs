@@ -6,6 +6,11 @@
 //! the encoder with the critic loss plus beta * KL; soft-update the targets; then the actor
 //! loss with z detached, `mask_samples` relaxed masks per task, through the *updated* critics.
 //!
+//! On the CPU, work that does not depend on each other runs side by side ([`join`]): the twin
+//! critics everywhere; the actor's forward pass beside the critic loss; the encoder's update
+//! beside the critics' update and the actor's `dL/da`. Each computes what it would have in
+//! sequence (the noise is drawn in the same order), so a seed still fixes the run.
+//!
 //! Gradients that cross between the hand-written critic backward and candle's autograd are
 //! joined with surrogate losses: the encoder minimises `sum(z * dL_critic/dz) + beta * KL`, the
 //! actor `alpha * mean(log pi) + sum(a * dL/da) + regularisers` with `dL/da = -d min(Q1,Q2)/da`
@@ -13,7 +18,9 @@
 
 use crate::actor::MaskMode;
 use crate::agent::Agent;
+use crate::critic::{ParamGrads, QNet, Tape, TwinCritic, join};
 use crate::noise::Noise;
+use crate::optim::Adam;
 use crate::optim::clip_grad_norm;
 use crate::schedule::Schedule;
 use anyhow::{Result, bail};
@@ -212,6 +219,119 @@ fn critic_input(
     }
 }
 
+/// The critic loss `mean (Q1 - y)^2 + mean (Q2 - y)^2` and what its backward pass gives.
+struct CriticFit {
+    loss: Tensor,
+    /// `mean Q1(x)`, for the metrics.
+    q1_mean: Tensor,
+    /// Both critics' parameter gradients, Q1's then Q2's.
+    grads: [ParamGrads; 2],
+    /// `dL/dx` summed over both critics, when asked for (its `z` columns train the encoder).
+    dx: Option<Tensor>,
+}
+
+/// Forward and backward passes of the critic loss, the two critics side by side.
+fn critic_loss(critic: &TwinCritic, x: &Tensor, y: &Tensor, want_dx: bool) -> Result<CriticFit> {
+    let scale = 2.0 / x.dim(0)? as f64;
+    let fit = |net: &QNet| -> Result<_> {
+        let (q, tape) = net.forward_taped(x)?;
+        let e = (&q - y)?;
+        let (grads, dx) = net.backward(&tape, &(&e * scale)?, true, want_dx)?;
+        Ok((q, e.sqr()?.mean_all()?, grads.expect("asked for"), dx))
+    };
+    let dev = x.device();
+    let ((q1, loss1, g1, dx1), (_, loss2, g2, dx2)) =
+        join(dev, || fit(&critic.q1), || fit(&critic.q2))?;
+    let dx = match (dx1, dx2) {
+        (Some(d1), Some(d2)) => Some((d1 + d2)?),
+        _ => None,
+    };
+    Ok(CriticFit {
+        loss: (loss1 + loss2)?,
+        q1_mean: q1.mean_all()?,
+        grads: [g1, g2],
+        dx,
+    })
+}
+
+/// One Adam step of both critics with `grads` (Q1's, Q2's), then the targets' soft update.
+fn update_critics(
+    critic: &TwinCritic,
+    opt: &mut Adam,
+    grads: [ParamGrads; 2],
+    tau: f64,
+) -> Result<()> {
+    // Pair each gradient with its parameter by identity, not by position.
+    let mut by_id: std::collections::HashMap<_, Tensor> = std::collections::HashMap::new();
+    for (net, grads) in [&critic.q1, &critic.q2].into_iter().zip(grads) {
+        let flat = grads.into_iter().flat_map(|(w, b)| [w, b]);
+        for (var, g) in net.vars().iter().zip(flat) {
+            by_id.insert(var.as_tensor().id(), g);
+        }
+    }
+    let ordered: Vec<Option<Tensor>> = opt
+        .params()
+        .iter()
+        .map(|(_, v)| by_id.remove(&v.as_tensor().id()))
+        .collect();
+    if !by_id.is_empty() {
+        bail!(
+            "train step: {} critic gradients have no optimizer parameter",
+            by_id.len()
+        );
+    }
+    opt.step(&ordered)?;
+    critic.soft_update(tau)
+}
+
+/// `min(Q1, Q2)(xa)` and `dL/da` of the actor's loss `L = -mean(min(Q1, Q2))` (`[M, A]`, the
+/// action columns `n..n + a` of `xa`): each row goes back through the critic that is smaller
+/// there, the two critics side by side.
+fn action_grad(critic: &TwinCritic, xa: &Tensor, n: usize, a: usize) -> Result<(Tensor, Tensor)> {
+    let dev = xa.device();
+    let m = xa.dim(0)?;
+    let ((qa1, ta1), (qa2, ta2)) = join(
+        dev,
+        || critic.q1.forward_taped(xa),
+        || critic.q2.forward_taped(xa),
+    )?;
+    let q1v = qa1.flatten_all()?.to_vec1::<f32>()?;
+    let q2v = qa2.flatten_all()?.to_vec1::<f32>()?;
+    let (mut rows1, mut rows2) = (Vec::new(), Vec::new());
+    for (i, (x, y)) in q1v.iter().zip(&q2v).enumerate() {
+        if x <= y {
+            rows1.push(i as u32)
+        } else {
+            rows2.push(i as u32)
+        }
+    }
+    let k = -1.0 / m as f64;
+    // `(rows, dL/da on those rows)` through one critic, `None` when it is nowhere smaller.
+    let via = |net: &QNet, tape: &Tape, rows: Vec<u32>| -> Result<_> {
+        if rows.is_empty() {
+            return Ok(None);
+        }
+        let len = rows.len();
+        let idx = Tensor::from_vec(rows, len, dev)?;
+        let d_out = Tensor::full(k as f32, (len, 1), dev)?;
+        let dx = net
+            .input_grad_rows(tape, &idx, &d_out)?
+            .narrow(1, n, a)?
+            .contiguous()?;
+        Ok(Some((idx, dx)))
+    };
+    let (via1, via2) = join(
+        dev,
+        || via(&critic.q1, &ta1, rows1),
+        || via(&critic.q2, &ta2, rows2),
+    )?;
+    let mut d_actions = Tensor::zeros((m, a), DType::F32, dev)?;
+    for (idx, dx) in [via1, via2].into_iter().flatten() {
+        d_actions = d_actions.index_add(&idx, &dx, 0)?;
+    }
+    Ok((qa1.minimum(&qa2)?, d_actions))
+}
+
 impl Agent {
     /// One gradient step on `batch` under the schedule's temperature and L0 target.
     pub fn train_step(
@@ -279,63 +399,10 @@ impl Agent {
         let y = ((&batch.rewards * p.reward_scale)? + ((not_done * soft_next)? * p.discount)?)?;
         lap(timer, "target");
 
-        // Critic loss: mean (Q1 - y)^2 + mean (Q2 - y)^2.
+        // Critic loss and its gradients, and beside it the actor's forward pass, which reads
+        // neither the critics nor the encoder (and is the only one of the two to draw noise).
+        let dev = batch.obs.device();
         let x = critic_input(&obs, &actions, z_d.as_ref(), 1, b)?;
-        let (q1, tape1) = self.critic.q1.forward_taped(&x)?;
-        let (q2, tape2) = self.critic.q2.forward_taped(&x)?;
-        let e1 = (&q1 - &y)?;
-        let e2 = (&q2 - &y)?;
-        let q_loss = (e1.sqr()?.mean_all()? + e2.sqr()?.mean_all()?)?;
-        let scale = 2.0 / rows as f64;
-        let want_dz = z.is_some();
-        let (g1, dx1) = self
-            .critic
-            .q1
-            .backward(&tape1, &(e1 * scale)?, true, want_dz)?;
-        let (g2, dx2) = self
-            .critic
-            .q2
-            .backward(&tape2, &(e2 * scale)?, true, want_dz)?;
-        drop((tape1, tape2));
-        lap(timer, "critic forward+backward");
-
-        // Encoder: critic loss through z, plus beta * KL.
-        if let (Some(z), Some(kl), Some(opt)) = (&z, &kl, &mut self.opt_encoder) {
-            let l = z.dim(1)?;
-            let dx = (dx1.expect("asked for") + dx2.expect("asked for"))?;
-            let dz = dx.narrow(1, n + a, l)?.reshape((t, b, l))?.sum(1)?;
-            let surrogate = ((z * dz)?.sum_all()? + (kl * p.kl_weight)?)?;
-            opt.step_store(&surrogate.backward()?)?;
-        }
-        lap(timer, "encoder backward+adam");
-        // Pair each gradient with its parameter by identity, not by position.
-        let mut by_id: std::collections::HashMap<_, Tensor> = std::collections::HashMap::new();
-        for (net, grads) in [(&self.critic.q1, g1), (&self.critic.q2, g2)] {
-            let flat = grads
-                .expect("asked for")
-                .into_iter()
-                .flat_map(|(w, b)| [w, b]);
-            for (var, g) in net.vars().iter().zip(flat) {
-                by_id.insert(var.as_tensor().id(), g);
-            }
-        }
-        let critic_grads: Vec<Option<Tensor>> = self
-            .opt_critic
-            .params()
-            .iter()
-            .map(|(_, v)| by_id.remove(&v.as_tensor().id()))
-            .collect();
-        if !by_id.is_empty() {
-            bail!(
-                "train step: {} critic gradients have no optimizer parameter",
-                by_id.len()
-            );
-        }
-        self.opt_critic.step(&critic_grads)?;
-        self.critic.soft_update(p.target_tau)?;
-        lap(timer, "critic adam+target update");
-
-        // Actor loss through the updated critics, z detached.
         let mode = match self.model.actor {
             crate::actor::Actor::Symbolic(_) => MaskMode::Relaxed {
                 samples: p.mask_samples,
@@ -343,16 +410,26 @@ impl Agent {
             },
             crate::actor::Actor::Mlp(_) => MaskMode::Sampled,
         };
-        let out = self.model.actor.sample(
-            &batch.obs,
-            z_d.as_ref(),
-            mode,
-            noise,
-            true,
-            &self.reg,
-            sched.l0_target,
+        let (fit, out) = join(
+            dev,
+            || critic_loss(&self.critic, &x, &y, z.is_some()),
+            || {
+                self.model.actor.sample(
+                    &batch.obs,
+                    z_d.as_ref(),
+                    mode,
+                    noise,
+                    true,
+                    &self.reg,
+                    sched.l0_target,
+                )
+            },
         )?;
-        lap(timer, "actor forward");
+        lap(timer, "critic forward+backward | actor forward");
+
+        // The encoder's update (critic loss through z, plus beta * KL) beside the critics'
+        // update and the actor loss's dL/da through the updated critics, z detached: the
+        // encoder's parameters are not read again until the next step.
         let s = out.samples;
         let m = s * rows;
         let obs_rep = obs
@@ -360,43 +437,27 @@ impl Agent {
             .broadcast_as((s, rows, n))?
             .reshape((m, n))?;
         let xa = critic_input(&obs_rep, &out.actions.detach(), z_d.as_ref(), s, b)?;
-        let (qa1, ta1) = self.critic.q1.forward_taped(&xa)?;
-        let (qa2, ta2) = self.critic.q2.forward_taped(&xa)?;
-        let min_q = qa1.minimum(&qa2)?;
-        // dL/da of L = -mean(min(Q1, Q2)): each row through the critic that is smaller there.
-        let q1v = qa1.flatten_all()?.to_vec1::<f32>()?;
-        let q2v = qa2.flatten_all()?.to_vec1::<f32>()?;
-        let (rows1, rows2): (Vec<u32>, Vec<u32>) = {
-            let (mut r1, mut r2) = (Vec::new(), Vec::new());
-            for (i, (x, y)) in q1v.iter().zip(&q2v).enumerate() {
-                if x <= y {
-                    r1.push(i as u32)
-                } else {
-                    r2.push(i as u32)
-                }
+        let encoder_update = || -> Result<()> {
+            if let (Some(z), Some(kl), Some(opt), Some(dx)) =
+                (&z, &kl, &mut self.opt_encoder, &fit.dx)
+            {
+                let l = z.dim(1)?;
+                let dz = dx.narrow(1, n + a, l)?.reshape((t, b, l))?.sum(1)?;
+                let surrogate = ((z * dz)?.sum_all()? + (kl * p.kl_weight)?)?;
+                opt.step_store(&surrogate.backward()?)?;
             }
-            (r1, r2)
+            Ok(())
         };
-        let k = -1.0 / m as f64;
-        let dev = batch.obs.device();
-        let mut d_actions = Tensor::zeros((m, a), DType::F32, dev)?;
-        for (net, tape, rows) in [
-            (&self.critic.q1, &ta1, rows1),
-            (&self.critic.q2, &ta2, rows2),
-        ] {
-            if rows.is_empty() {
-                continue;
-            }
-            let idx = Tensor::from_vec(rows.clone(), rows.len(), dev)?;
-            let d_out = Tensor::full(k as f32, (rows.len(), 1), dev)?;
-            let dx = net
-                .input_grad_rows(tape, &idx, &d_out)?
-                .narrow(1, n, a)?
-                .contiguous()?;
-            d_actions = d_actions.index_add(&idx, &dx, 0)?;
-        }
-        drop((ta1, ta2));
-        lap(timer, "actor: Q and dQ/da");
+        let critic_update_and_action_grad = || -> Result<_> {
+            update_critics(&self.critic, &mut self.opt_critic, fit.grads, p.target_tau)?;
+            action_grad(&self.critic, &xa, n, a)
+        };
+        let ((), (min_q, d_actions)) = join(dev, encoder_update, critic_update_and_action_grad)?;
+        lap(
+            timer,
+            "critic adam+target update, dQ/da | encoder backward+adam",
+        );
+
         let log_pi_mean = out.log_pi.mean_all()?;
         let sac_loss = ((&log_pi_mean * p.alpha)? - min_q.mean_all()?)?;
         let reg = out.reg.expect("tracked forward");
@@ -424,14 +485,14 @@ impl Agent {
         };
         let scalars = Tensor::stack(
             &[
-                q_loss,
+                fit.loss,
                 sac_loss,
                 kl_v,
                 reg.penalty,
                 reg.select,
                 reg.expected_l0,
                 log_pi_mean,
-                q1.mean_all()?,
+                fit.q1_mean,
             ],
             0,
         )?
