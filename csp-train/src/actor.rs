@@ -18,6 +18,7 @@ use crate::nn::{Init, Mlp};
 use crate::noise::Noise;
 use crate::params::ParamStore;
 use crate::symbolic::network::SymbolicNet;
+use crate::symbolic::ops::clamp;
 use crate::symbolic::params::{PathParams, SymbolicParams};
 use anyhow::{Result, bail};
 use candle_core::{DType, Tensor};
@@ -359,10 +360,11 @@ impl SymbolicActor {
             .reshape((s, t, a, b))?
             .permute((0, 1, 3, 2))?
             .reshape((s * t * b, a))?;
-        let log_std = self
-            .std_net
-            .forward(&obs_with_z(obs, z)?, track)?
-            .clamp(LOG_STD_MIN, LOG_STD_MAX)?;
+        let log_std = clamp(
+            &self.std_net.forward(&obs_with_z(obs, z)?, track)?,
+            LOG_STD_MIN,
+            LOG_STD_MAX,
+        )?;
         let log_std = log_std
             .unsqueeze(0)?
             .broadcast_as((s, t * b, a))?
@@ -424,7 +426,7 @@ impl MlpActor {
         let a = self.action_dim;
         let out = self.mlp.forward(&obs_with_z(obs, z)?, track)?;
         let mean = out.narrow(1, 0, a)?;
-        let log_std = out.narrow(1, a, a)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
+        let log_std = clamp(&out.narrow(1, a, a)?, LOG_STD_MIN, LOG_STD_MAX)?;
         let eps = noise.normal(&[mean.dim(0)?, a])?;
         let (actions, log_pi) = tanh_gaussian(&mean, &log_std, &eps, reg.log_prob_jacobian_eps)?;
         let reg = if track {

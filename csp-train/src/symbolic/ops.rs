@@ -15,12 +15,25 @@ use candle_core::Tensor;
 use csp_runtime::Op;
 use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
 
+/// `x` clamped to `[lo, hi]` (either may be infinite), with gradient 1 where `x` is inside and
+/// 0 where the clamp binds: the same values as `Tensor::clamp`, whose backward pass makes about
+/// five times as many element-wise passes (masks for both sides of a `maximum` and of a
+/// `minimum`, ties halved, and a reduction for each scalar bound broadcast to `x`'s shape).
+/// The symbolic actor's backward pass runs one per operator input of every `mul`, `exp`,
+/// `log` and `div`; this cut its time by about a quarter on the hopper sizes.
+pub fn clamp(x: &Tensor, lo: f64, hi: f64) -> Result<Tensor> {
+    let bound = x.detach().clamp(lo, hi)?;
+    // Where the clamp does not bind it returns x itself, so equality is the inside mask.
+    let inside = bound.eq(&x.detach())?;
+    Ok(inside.where_cond(x, &bound)?)
+}
+
 /// `op` applied to `args` (each of the same shape; `op.arity()` of them).
 pub fn apply(op: Op, args: &[Tensor]) -> Result<Tensor> {
     Ok(match op {
         Op::Mul => {
-            let a = args[0].clamp(-MUL_CLAMP, MUL_CLAMP)?;
-            let b = args[1].clamp(-MUL_CLAMP, MUL_CLAMP)?;
+            let a = clamp(&args[0], -MUL_CLAMP, MUL_CLAMP)?;
+            let b = clamp(&args[1], -MUL_CLAMP, MUL_CLAMP)?;
             (a * b)?
         }
         Op::Div => {
@@ -28,12 +41,12 @@ pub fn apply(op: Op, args: &[Tensor]) -> Result<Tensor> {
             // and its gradient is exactly zero instead of 0 * inf.
             let (a, b) = (&args[0], &args[1]);
             let keep = b.ge(DIV_MIN_DENOMINATOR)?.to_dtype(a.dtype())?;
-            ((a * keep)? / b.maximum(DIV_MIN_DENOMINATOR)?)?
+            ((a * keep)? / clamp(b, DIV_MIN_DENOMINATOR, f64::INFINITY)?)?
         }
         Op::Sin => args[0].sin()?,
         Op::Cos => args[0].cos()?,
-        Op::Exp => args[0].clamp(EXP_MIN, EXP_MAX)?.exp()?,
-        Op::Log => args[0].maximum(LOG_MIN)?.log()?,
+        Op::Exp => clamp(&args[0], EXP_MIN, EXP_MAX)?.exp()?,
+        Op::Log => clamp(&args[0], LOG_MIN, f64::INFINITY)?.log()?,
         Op::Id => args[0].clone(),
         Op::Cond => {
             let s = candle_nn::ops::sigmoid(&args[0])?;
@@ -174,6 +187,48 @@ mod tests {
                 None => assert_eq!(want, 0.0, "{op} has a runtime penalty but no candle one"),
             }
         }
+    }
+
+    #[test]
+    fn clamp_has_tensor_clamps_values_and_the_inside_mask_as_gradient() {
+        let dev = Device::Cpu;
+        let xs = [
+            -7.0,
+            -2.0,
+            -1.999,
+            0.0,
+            2.5,
+            3.0,
+            3.001,
+            1e30,
+            f64::INFINITY,
+        ];
+        let (lo, hi) = (-2.0, 3.0);
+        let v = Var::new(&xs[..], &dev).unwrap();
+        let y = clamp(v.as_tensor(), lo, hi).unwrap();
+        let want = v
+            .as_tensor()
+            .clamp(lo, hi)
+            .unwrap()
+            .to_vec1::<f64>()
+            .unwrap();
+        assert_eq!(y.to_vec1::<f64>().unwrap(), want);
+        let g = y.sum_all().unwrap().backward().unwrap();
+        let g = g.get(v.as_tensor()).unwrap().to_vec1::<f64>().unwrap();
+        let inside: Vec<f64> = xs
+            .iter()
+            .map(|&x| if (lo..=hi).contains(&x) { 1.0 } else { 0.0 })
+            .collect();
+        assert_eq!(g, inside);
+        // One-sided, as `log` and `div` use it.
+        let y = clamp(v.as_tensor(), 0.001, f64::INFINITY).unwrap();
+        let want = v
+            .as_tensor()
+            .maximum(0.001)
+            .unwrap()
+            .to_vec1::<f64>()
+            .unwrap();
+        assert_eq!(y.to_vec1::<f64>().unwrap(), want);
     }
 
     /// Gradients from autograd against central differences of the runtime function, at every
