@@ -136,7 +136,16 @@ impl QNet {
     /// `dL/dx` for the rows `rows` of a taped batch only (`d_out: [rows, 1]`): the actor loss
     /// reaches each state through one of the two critics (the smaller), so each critic's
     /// backward runs on its own rows, halving the work of a full masked backward.
+    ///
+    /// `rows` must be ascending and distinct; as many as the tape has are then all of them, in
+    /// order, and the tape is used as it is, without a copy.
     pub fn input_grad_rows(&self, tape: &Tape, rows: &Tensor, d_out: &Tensor) -> Result<Tensor> {
+        if rows.dim(0)? == tape.inputs[0].dim(0)? {
+            return Ok(self
+                .backward(tape, d_out, false, true)?
+                .1
+                .expect("asked for"));
+        }
         let sub = Tape {
             inputs: tape
                 .inputs
@@ -432,6 +441,40 @@ mod tests {
         );
         let min_q = o1.minimum(&o2).unwrap().mean_all().unwrap().neg().unwrap();
         assert_close(&min_q, &[0.09513359125594545], "-mean min Q");
+    }
+
+    /// The rows' input gradients equal those rows of the full backward pass, for a strict
+    /// subset (gathered tape) and for every row (the tape as it is).
+    #[test]
+    fn input_grad_rows_equal_rows_of_the_full_backward() {
+        let dev = Device::Cpu;
+        let (_ps, q) = net(&dev);
+        let x = Tensor::new(
+            &[
+                [0.3f32, -1.0, 2.0],
+                [1.5, 0.2, -0.7],
+                [-0.4, 0.9, 0.1],
+                [0.8, -0.6, 1.1],
+            ],
+            &dev,
+        )
+        .unwrap();
+        let (_, tape) = q.forward_taped(&x).unwrap();
+        let d_out = Tensor::new(&[[0.5f32], [-2.0], [1.5], [0.25]], &dev).unwrap();
+        let (_, full) = q.backward(&tape, &d_out, false, true).unwrap();
+        let full = full.unwrap().to_vec2::<f32>().unwrap();
+        for rows in [vec![1u32, 3], vec![0, 1, 2, 3]] {
+            let idx = Tensor::new(rows.as_slice(), &dev).unwrap();
+            let d = d_out.index_select(&idx, 0).unwrap();
+            let got = q
+                .input_grad_rows(&tape, &idx, &d)
+                .unwrap()
+                .to_vec2::<f32>()
+                .unwrap();
+            for (g, &r) in got.iter().zip(&rows) {
+                assert_eq!(g, &full[r as usize], "row {r} of {rows:?}");
+            }
+        }
     }
 
     #[test]

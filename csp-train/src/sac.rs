@@ -7,9 +7,10 @@
 //! loss with z detached, `mask_samples` relaxed masks per task, through the *updated* critics.
 //!
 //! On the CPU, work that does not depend on each other runs side by side ([`join`]): the twin
-//! critics everywhere; the actor's forward pass beside the critic loss; the encoder's update
-//! beside the critics' update and the actor's `dL/da`. Each computes what it would have in
-//! sequence (the noise is drawn in the same order), so a seed still fixes the run.
+//! critics everywhere; the Bellman target beside the critics' forward pass; the critic loss's
+//! backward pass beside the actor's forward pass; the encoder's update beside the critics'
+//! update and the actor's `dL/da`. Each computes what it would have in sequence (the noise is
+//! drawn in the same order), so a seed still fixes the run.
 //!
 //! Gradients that cross between the hand-written critic backward and candle's autograd are
 //! joined with surrogate losses: the encoder minimises `sum(z * dL_critic/dz) + beta * KL`, the
@@ -230,18 +231,36 @@ struct CriticFit {
     dx: Option<Tensor>,
 }
 
-/// Forward and backward passes of the critic loss, the two critics side by side.
-fn critic_loss(critic: &TwinCritic, x: &Tensor, y: &Tensor, want_dx: bool) -> Result<CriticFit> {
-    let scale = 2.0 / x.dim(0)? as f64;
-    let fit = |net: &QNet| -> Result<_> {
-        let (q, tape) = net.forward_taped(x)?;
-        let e = (&q - y)?;
+/// `Q1(x)`, `Q2(x)` and their tapes, side by side.
+fn critic_forward(critic: &TwinCritic, x: &Tensor) -> Result<[(Tensor, Tape); 2]> {
+    let (f1, f2) = join(
+        x.device(),
+        || critic.q1.forward_taped(x),
+        || critic.q2.forward_taped(x),
+    )?;
+    Ok([f1, f2])
+}
+
+/// The critic loss against `y` and its backward pass from [`critic_forward`]'s result, the
+/// two critics side by side.
+fn critic_loss(
+    critic: &TwinCritic,
+    forward: [(Tensor, Tape); 2],
+    y: &Tensor,
+    want_dx: bool,
+) -> Result<CriticFit> {
+    let [(q1, tape1), (q2, tape2)] = forward;
+    let scale = 2.0 / q1.dim(0)? as f64;
+    let fit = |net: &QNet, q: &Tensor, tape: Tape| -> Result<_> {
+        let e = (q - y)?;
         let (grads, dx) = net.backward(&tape, &(&e * scale)?, true, want_dx)?;
-        Ok((q, e.sqr()?.mean_all()?, grads.expect("asked for"), dx))
+        Ok((e.sqr()?.mean_all()?, grads.expect("asked for"), dx))
     };
-    let dev = x.device();
-    let ((q1, loss1, g1, dx1), (_, loss2, g2, dx2)) =
-        join(dev, || fit(&critic.q1), || fit(&critic.q2))?;
+    let ((loss1, g1, dx1), (loss2, g2, dx2)) = join(
+        y.device(),
+        || fit(&critic.q1, &q1, tape1),
+        || fit(&critic.q2, &q2, tape2),
+    )?;
     let dx = match (dx1, dx2) {
         (Some(d1), Some(d2)) => Some((d1 + d2)?),
         _ => None,
@@ -325,10 +344,14 @@ fn action_grad(critic: &TwinCritic, xa: &Tensor, n: usize, a: usize) -> Result<(
         || via(&critic.q1, &ta1, rows1),
         || via(&critic.q2, &ta2, rows2),
     )?;
-    let mut d_actions = Tensor::zeros((m, a), DType::F32, dev)?;
-    for (idx, dx) in [via1, via2].into_iter().flatten() {
-        d_actions = d_actions.index_add(&idx, &dx, 0)?;
-    }
+    let d_actions = match (via1, via2) {
+        // One critic is the smaller everywhere: its rows are all rows, in order.
+        (Some((_, dx)), None) | (None, Some((_, dx))) => dx,
+        (Some((idx1, dx1)), Some((idx2, dx2))) => Tensor::zeros((m, a), DType::F32, dev)?
+            .index_add(&idx1, &dx1, 0)?
+            .index_add(&idx2, &dx2, 0)?,
+        (None, None) => bail!("train step: the actor loss has no rows"),
+    };
     Ok((qa1.minimum(&qa2)?, d_actions))
 }
 
@@ -382,27 +405,31 @@ impl Agent {
         let z_d = z.as_ref().map(Tensor::detach);
         lap(timer, "encoder forward");
 
-        // Bellman target, no gradients anywhere.
-        let next = self.model.actor.sample(
-            &batch.next_obs,
-            z_d.as_ref(),
-            MaskMode::Sampled,
-            noise,
-            false,
-            &self.reg,
-            sched.l0_target,
-        )?;
-        let x_next = critic_input(&next_obs_flat, &next.actions, z_d.as_ref(), 1, b)?;
-        let soft_next =
-            (self.critic.target_min(&x_next)? - (next.log_pi.unsqueeze(1)? * p.alpha)?)?;
-        let not_done = batch.terminated.affine(-1.0, 1.0)?;
-        let y = ((&batch.rewards * p.reward_scale)? + ((not_done * soft_next)? * p.discount)?)?;
-        lap(timer, "target");
-
-        // Critic loss and its gradients, and beside it the actor's forward pass, which reads
-        // neither the critics nor the encoder (and is the only one of the two to draw noise).
+        // Bellman target, no gradients anywhere, and beside it the critics' forward pass of
+        // the critic loss.
         let dev = batch.obs.device();
         let x = critic_input(&obs, &actions, z_d.as_ref(), 1, b)?;
+        let target = || -> Result<Tensor> {
+            let next = self.model.actor.sample(
+                &batch.next_obs,
+                z_d.as_ref(),
+                MaskMode::Sampled,
+                noise,
+                false,
+                &self.reg,
+                sched.l0_target,
+            )?;
+            let x_next = critic_input(&next_obs_flat, &next.actions, z_d.as_ref(), 1, b)?;
+            let soft_next =
+                (self.critic.target_min(&x_next)? - (next.log_pi.unsqueeze(1)? * p.alpha)?)?;
+            let not_done = batch.terminated.affine(-1.0, 1.0)?;
+            Ok(((&batch.rewards * p.reward_scale)? + ((not_done * soft_next)? * p.discount)?)?)
+        };
+        let (y, q_forward) = join(dev, target, || critic_forward(&self.critic, &x))?;
+        lap(timer, "target | critic forward");
+
+        // The critic loss's backward pass, and beside it the actor's forward pass, which reads
+        // neither the critics nor the encoder (and is the only one of the two to draw noise).
         let mode = match self.model.actor {
             crate::actor::Actor::Symbolic(_) => MaskMode::Relaxed {
                 samples: p.mask_samples,
@@ -412,7 +439,7 @@ impl Agent {
         };
         let (fit, out) = join(
             dev,
-            || critic_loss(&self.critic, &x, &y, z.is_some()),
+            || critic_loss(&self.critic, q_forward, &y, z.is_some()),
             || {
                 self.model.actor.sample(
                     &batch.obs,
@@ -425,7 +452,7 @@ impl Agent {
                 )
             },
         )?;
-        lap(timer, "critic forward+backward | actor forward");
+        lap(timer, "critic backward | actor forward");
 
         // The encoder's update (critic loss through z, plus beta * KL) beside the critics'
         // update and the actor loss's dL/da through the updated critics, z detached: the
