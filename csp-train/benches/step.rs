@@ -30,9 +30,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
-/// The allocator of the `csp-train` binary (see its main.rs), so the bench times what runs.
+/// The allocator of the `csp-train` binary, so the bench times what runs
+/// (`csp_train::allocator`).
 #[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Allocator;
 
 /// PyTorch ms per step (1 thread, 2 threads), spec section 10.
 const TORCH_CARTPOLE: (f64, f64) = (282.0, 212.0);
@@ -225,6 +226,7 @@ fn child() -> Result<()> {
 }
 
 fn main() -> Result<()> {
+    csp_train::allocator::keep_freed_memory();
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "--child") {
         return child();

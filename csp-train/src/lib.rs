@@ -16,9 +16,11 @@
 //! * [`trainer`]: the loop (Algorithm 1 with PEARL's data schedule), with [`metrics`],
 //!   [`plots`] and [`checkpoint`]s; [`evaluate`]: the evaluation protocol.
 //! * [`model`] and [`context`]: what `csp-export` reads (`CspModel`, `ctx.json`).
+//! * [`allocator`]: the training binary's memory allocator (mimalloc, kept memory).
 
 pub mod actor;
 pub mod agent;
+pub mod allocator;
 pub mod checkpoint;
 pub mod collect;
 pub mod config;

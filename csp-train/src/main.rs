@@ -10,14 +10,9 @@ use csp_train::trainer::{Trainer, device};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 
-/// mimalloc rather than glibc's malloc: candle allocates a fresh buffer for every tensor op,
-/// and a gradient step frees and reallocates tens of megabytes in buffers of a few MB. glibc
-/// hands those back to the kernel (mmap'd chunks, trimmed thread arenas), so each step paid
-/// for page faults on memory it had just freed; mimalloc keeps it. Measured with
-/// `cargo bench -p csp-train --bench step` (which uses the same allocator): about 15% faster
-/// steps at paper sizes on one thread.
+/// mimalloc, keeping freed memory: see [`csp_train::allocator`] for why and what it saves.
 #[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Allocator;
 
 /// Trains contextual symbolic policies (CSP) with candle.
 ///
@@ -159,6 +154,7 @@ fn set_thread_defaults() {
 }
 
 fn main() {
+    csp_train::allocator::keep_freed_memory();
     set_thread_defaults();
     let cli = Cli::parse();
     let result = match cli.command {
