@@ -21,8 +21,7 @@ use crate::actor::MaskMode;
 use crate::agent::Agent;
 use crate::critic::{ParamGrads, QNet, Tape, TwinCritic, join};
 use crate::noise::Noise;
-use crate::optim::Adam;
-use crate::optim::clip_grad_norm;
+use crate::optim::{Adam, clip_grad_norm};
 use crate::schedule::Schedule;
 use anyhow::{Result, bail};
 use candle_core::{DType, Tensor};
@@ -309,11 +308,7 @@ fn update_critics(
 fn action_grad(critic: &TwinCritic, xa: &Tensor, n: usize, a: usize) -> Result<(Tensor, Tensor)> {
     let dev = xa.device();
     let m = xa.dim(0)?;
-    let ((qa1, ta1), (qa2, ta2)) = join(
-        dev,
-        || critic.q1.forward_taped(xa),
-        || critic.q2.forward_taped(xa),
-    )?;
+    let [(qa1, ta1), (qa2, ta2)] = critic_forward(critic, xa)?;
     let q1v = qa1.flatten_all()?.to_vec1::<f32>()?;
     let q2v = qa2.flatten_all()?.to_vec1::<f32>()?;
     let (mut rows1, mut rows2) = (Vec::new(), Vec::new());
