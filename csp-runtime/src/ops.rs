@@ -105,7 +105,16 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f64, libm::sin, libm::cos, libm::exp, libm::log, libm::tanh);
+// `f64` takes `exp` and `tanh` from `kernels` (what the evaluation time went into); `f32`,
+// the microcontroller type, stays with `libm` throughout.
+impl_real!(
+    f64,
+    libm::sin,
+    libm::cos,
+    crate::kernels::exp,
+    libm::log,
+    crate::kernels::tanh
+);
 impl_real!(
     f32,
     libm::sinf,
@@ -276,8 +285,9 @@ mod tests {
         assert_eq!(div(1.0, 0.005), 0.0);
         assert_eq!(div(1.0, -2.0), 0.0);
         assert_eq!(div(1.0, 0.01), 100.0);
-        assert_eq!(exp(10.0f64), libm::exp(4.0));
-        assert_eq!(exp(-50.0f64), libm::exp(-10.0));
+        assert_eq!(exp(10.0f64), crate::kernels::exp(4.0));
+        assert_eq!(exp(-50.0f64), crate::kernels::exp(-10.0));
+        assert_eq!(exp(10.0f32), libm::expf(4.0));
         assert_eq!(log(-1.0f64), libm::log(0.001));
         assert_eq!(cond(0.0, 2.0, 4.0), 3.0);
     }

@@ -622,7 +622,7 @@ mod tests {
         );
         let mut a = [0.0];
         p.act(&[0.25, 0.5], &mut a);
-        assert_eq!(a[0], libm::tanh(0.75));
+        assert_eq!(a[0], crate::kernels::tanh(0.75));
     }
 
     // Each operand `run` reads unchecked is checked when the program is built.

@@ -235,7 +235,7 @@ fn outputs_map_to_the_action_bounds() {
     let mut prog = p.compile::<f64>().unwrap();
     let mut out = [0.0; 2];
     prog.act(&[0.3], &mut out);
-    let t = libm::tanh(0.3);
+    let t = csp_runtime::kernels::tanh(0.3);
     assert_eq!(out, [t, (t + 1.0) * 0.5 * 4.0]);
     // The regularized operators are the ones of `ops`.
     assert_eq!(ops::div(1.0, 0.005), 0.0);

@@ -66,6 +66,16 @@ impl Float {
             Float::F32 => format!("libm::{f}f"),
         }
     }
+
+    /// The runtime's function `f` (`exp` or `tanh`) for this type: csp-runtime's
+    /// own kernel for `f64` (emitted with the module, see [`kernels_module`]), `libm`'s for
+    /// `f32`.
+    fn kernel(self, f: &str) -> String {
+        match self {
+            Float::F64 => format!("csp_kernels::{f}"),
+            Float::F32 => self.libm(f),
+        }
+    }
 }
 
 /// Spelling of one float type's functions: helper names for the regularized operators.
@@ -200,7 +210,26 @@ pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
             helpers(&mut out, float, &ops);
         }
     }
+    if opts.f64 {
+        kernels_module(&mut out);
+    }
     out
+}
+
+/// csp-runtime's `f64` `exp` and `tanh` (`csp_runtime::kernels`), its source verbatim in a
+/// module: the emitted `f64` functions then compute the runtime's bits, with `libm` and `core`
+/// only.
+fn kernels_module(out: &mut String) {
+    let _ = writeln!(out);
+    let _ = writeln!(out, "mod csp_kernels {{");
+    for line in csp_runtime::KERNELS_SOURCE.lines() {
+        if line.is_empty() {
+            let _ = writeln!(out);
+        } else {
+            let _ = writeln!(out, "    {line}");
+        }
+    }
+    let _ = writeln!(out, "}}");
 }
 
 /// The doc-comment lines with the formulas (text format) and a note on the operators.
@@ -253,7 +282,7 @@ fn functions(
     let _ = writeln!(out, "    let f = pre_tanh_{t}(obs);");
     let actions: Vec<String> = (0..a)
         .map(|i| {
-            let tanh = format!("{}(f[{i}])", float.libm("tanh"));
+            let tanh = format!("{}(f[{i}])", float.kernel("tanh"));
             let (lo, hi) = (policy.meta.action_low[i], policy.meta.action_high[i]);
             if lo == -1.0 && hi == 1.0 {
                 tanh
@@ -381,7 +410,7 @@ fn csp_exp_{t}(x: {t}) -> {t} {{
 }}",
                 lo = l(EXP_MIN),
                 hi = l(EXP_MAX),
-                exp = float.libm("exp")
+                exp = float.kernel("exp")
             ),
             Op::Log => format!(
                 "/// csp-runtime's `log`: `ln(max(x, {m}))`.
@@ -399,7 +428,7 @@ fn csp_cond_{t}(a: {t}, b: {t}, c: {t}) -> {t} {{
     let s = 1.0 / (1.0 + {exp}(-a));
     s * b + (1.0 - s) * c
 }}",
-                exp = float.libm("exp")
+                exp = float.kernel("exp")
             ),
             Op::Sin | Op::Cos | Op::Id => continue,
         };

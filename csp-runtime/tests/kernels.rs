@@ -1,0 +1,169 @@
+//! `csp_runtime::kernels` (the `f64` `exp` and `tanh`) against correctly rounded results
+//! (`tests/fixtures/kernels_reference.txt`, from `tools/kernels_reference.py`), against two
+//! independent implementations, `libm` (musl's algorithms) and the platform's `std` (glibc on
+//! Linux), on every range the algorithms treat differently, and on the special values.
+//!
+//! Measured (the tests print it with `--nocapture`): `exp` is within 1 ulp of the correctly
+//! rounded result, like `libm::exp` and glibc's; `tanh` within 2, like `libm::tanh` and glibc's.
+
+use csp_runtime::kernels;
+
+/// Distance in units in the last place: how many `f64` lie between `a` and `b` (0 when equal).
+fn ulps(a: f64, b: f64) -> u64 {
+    assert!(a.is_finite() && b.is_finite(), "{a} vs {b}");
+    // Map the floats onto a line of integers that is monotonic across zero.
+    let line = |v: f64| {
+        let bits = v.to_bits() as i64;
+        if bits < 0 { i64::MIN - bits } else { bits }
+    };
+    line(a).abs_diff(line(b))
+}
+
+/// Uniform samples in `[lo, hi]` from a fixed xorshift sequence, plus both ends.
+fn samples(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut out: Vec<f64> = (0..n)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        })
+        .collect();
+    out.extend([lo, hi]);
+    out
+}
+
+/// The largest distance of `ours` from each reference over `xs`: `(vs libm, vs std)`.
+fn worst(
+    xs: &[f64],
+    ours: fn(f64) -> f64,
+    libm: fn(f64) -> f64,
+    std: fn(f64) -> f64,
+) -> (u64, u64) {
+    xs.iter().fold((0, 0), |(l, s), &x| {
+        let v = ours(x);
+        (l.max(ulps(v, libm(x))), s.max(ulps(v, std(x))))
+    })
+}
+
+/// The largest distance from the correctly rounded result of each function over the fixture:
+/// `[(name, ours, libm, std)]`.
+fn worst_against_exact() -> Vec<(&'static str, u64, u64, u64)> {
+    let text = include_str!("fixtures/kernels_reference.txt");
+    let mut worst = vec![("exp", 0, 0, 0), ("tanh", 0, 0, 0)];
+    for (i, line) in text.lines().enumerate() {
+        let fields: Vec<&str> = line.split(' ').collect();
+        let hex = |s: &str| f64::from_bits(u64::from_str_radix(s, 16).expect("hex bits"));
+        assert_eq!(fields.len(), 3, "line {}: {line}", i + 1);
+        let (x, exact) = (hex(fields[1]), hex(fields[2]));
+        let (slot, got) = match fields[0] {
+            "exp" => (0, [kernels::exp(x), libm::exp(x), x.exp()]),
+            "tanh" => (1, [kernels::tanh(x), libm::tanh(x), x.tanh()]),
+            other => panic!("line {}: unknown function {other}", i + 1),
+        };
+        let w = &mut worst[slot];
+        w.1 = w.1.max(ulps(got[0], exact));
+        w.2 = w.2.max(ulps(got[1], exact));
+        w.3 = w.3.max(ulps(got[2], exact));
+    }
+    worst
+}
+
+#[test]
+fn kernels_are_as_close_to_the_exact_results_as_libm() {
+    let worst = worst_against_exact();
+    for &(name, ours, libm, std) in &worst {
+        eprintln!("{name}: {ours} ulp from the exact result (libm {libm}, std {std})");
+    }
+    assert!(worst[0].1 <= 1, "exp: {} ulp", worst[0].1);
+    assert!(worst[1].1 <= 2, "tanh: {} ulp", worst[1].1);
+}
+
+#[test]
+fn exp_is_within_one_ulp_of_libm_and_std_on_its_whole_range() {
+    // The operator's clamped range, the sigmoid's, the hot path's ends, the subnormal range.
+    for (lo, hi) in [
+        (-10.0, 4.0),
+        (-40.0, 40.0),
+        (-708.0, 709.0),
+        (709.0, 709.78),
+        (-745.13, -708.0),
+        (-1e-8, 1e-8),
+    ] {
+        let (vs_libm, vs_std) = worst(&samples(lo, hi, 200_000), kernels::exp, libm::exp, f64::exp);
+        eprintln!("exp on [{lo}, {hi}]: {vs_libm} ulp from libm, {vs_std} from std");
+        assert!(
+            vs_libm <= 1 && vs_std <= 1,
+            "exp on [{lo}, {hi}]: {vs_libm} / {vs_std} ulp"
+        );
+    }
+}
+
+#[test]
+fn tanh_is_within_four_ulp_of_libm_and_std_on_its_whole_range() {
+    // Both sides of the 0.55 switch, the tiny-argument shortcut, saturation at 22.
+    for (lo, hi) in [
+        (-0.55, 0.55),
+        (0.5, 0.6),
+        (-3.0, 3.0),
+        (-25.0, 25.0),
+        (-1e-6, 1e-6),
+        (1e-9, 1e-8),
+    ] {
+        let (vs_libm, vs_std) = worst(
+            &samples(lo, hi, 200_000),
+            kernels::tanh,
+            libm::tanh,
+            f64::tanh,
+        );
+        eprintln!("tanh on [{lo}, {hi}]: {vs_libm} ulp from libm, {vs_std} from std");
+        // Each of the three is within 2 ulp of the exact result.
+        assert!(
+            vs_libm <= 4 && vs_std <= 4,
+            "tanh on [{lo}, {hi}]: {vs_libm} / {vs_std} ulp"
+        );
+    }
+}
+
+#[test]
+fn special_values_are_those_of_libm() {
+    let tiny = f64::from_bits(1); // the smallest subnormal
+    for x in [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        709.782712893384,
+        709.7827128933841,
+        -745.1332191019411,
+        -745.1332191019412,
+        -1000.0,
+        1000.0,
+        tiny,
+        -tiny,
+        f64::MIN_POSITIVE,
+    ] {
+        let (e, want) = (kernels::exp(x), libm::exp(x));
+        assert!(
+            e == want || ulps(e, want) <= 1,
+            "exp({x:e}) = {e:e}, libm {want:e}"
+        );
+        let (t, want) = (kernels::tanh(x), libm::tanh(x));
+        assert_eq!(
+            t.to_bits(),
+            want.to_bits(),
+            "tanh({x:e}) = {t:e}, libm {want:e}"
+        );
+    }
+    assert!(kernels::exp(f64::NAN).is_nan());
+    assert!(kernels::tanh(f64::NAN).is_nan());
+    assert_eq!(kernels::exp(1.0), core::f64::consts::E);
+    assert_eq!(kernels::exp(f64::NEG_INFINITY), 0.0);
+    assert_eq!(kernels::exp(f64::INFINITY), f64::INFINITY);
+    assert_eq!(kernels::tanh(-0.0).to_bits(), (-0.0f64).to_bits());
+    assert_eq!(kernels::tanh(22.0), 1.0);
+    assert_eq!(kernels::tanh(-22.0), -1.0);
+}
