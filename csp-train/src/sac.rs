@@ -449,9 +449,8 @@ impl Agent {
         )?;
         lap(timer, "critic backward | actor forward");
 
-        // The encoder's update (critic loss through z, plus beta * KL) beside the critics'
-        // update and the actor loss's dL/da through the updated critics, z detached: the
-        // encoder's parameters are not read again until the next step.
+        // The critics' update, then the actor loss's dL/da through the updated critics, z
+        // detached (the twin critics side by side inside).
         let s = out.samples;
         let m = s * rows;
         let obs_rep = obs
@@ -459,6 +458,18 @@ impl Agent {
             .broadcast_as((s, rows, n))?
             .reshape((m, n))?;
         let xa = critic_input(&obs_rep, &out.actions.detach(), z_d.as_ref(), s, b)?;
+        update_critics(&self.critic, &mut self.opt_critic, fit.grads, p.target_tau)?;
+        let (min_q, d_actions) = action_grad(&self.critic, &xa, n, a)?;
+        lap(timer, "critic adam+target update, dQ/da");
+
+        // The actor's backward pass beside the encoder's update (critic loss through z, plus
+        // beta * KL): the actor's graph has z detached, and neither reads the other's
+        // parameters.
+        let log_pi_mean = out.log_pi.mean_all()?;
+        let sac_loss = ((&log_pi_mean * p.alpha)? - min_q.mean_all()?)?;
+        let reg = out.reg.expect("tracked forward");
+        let surrogate =
+            (((&log_pi_mean * p.alpha)? + (&out.actions * d_actions)?.sum_all()?)? + &reg.total)?;
         let encoder_update = || -> Result<()> {
             if let (Some(z), Some(kl), Some(opt), Some(dx)) =
                 (&z, &kl, &mut self.opt_encoder, &fit.dx)
@@ -470,23 +481,8 @@ impl Agent {
             }
             Ok(())
         };
-        let critic_update_and_action_grad = || -> Result<_> {
-            update_critics(&self.critic, &mut self.opt_critic, fit.grads, p.target_tau)?;
-            action_grad(&self.critic, &xa, n, a)
-        };
-        let ((), (min_q, d_actions)) = join(dev, encoder_update, critic_update_and_action_grad)?;
-        lap(
-            timer,
-            "critic adam+target update, dQ/da | encoder backward+adam",
-        );
-
-        let log_pi_mean = out.log_pi.mean_all()?;
-        let sac_loss = ((&log_pi_mean * p.alpha)? - min_q.mean_all()?)?;
-        let reg = out.reg.expect("tracked forward");
-        let surrogate =
-            (((&log_pi_mean * p.alpha)? + (&out.actions * d_actions)?.sum_all()?)? + &reg.total)?;
-        let grads = surrogate.backward()?;
-        lap(timer, "actor backward");
+        let (grads, ()) = join(dev, || Ok(surrogate.backward()?), encoder_update)?;
+        lap(timer, "actor backward | encoder backward+adam");
         let mut actor_grads: Vec<Option<Tensor>> = self
             .opt_actor
             .params()
