@@ -459,8 +459,9 @@ impl Agent {
             .reshape((m, n))?;
         let xa = critic_input(&obs_rep, &out.actions.detach(), z_d.as_ref(), s, b)?;
         update_critics(&self.critic, &mut self.opt_critic, fit.grads, p.target_tau)?;
+        lap(timer, "critic adam+target update");
         let (min_q, d_actions) = action_grad(&self.critic, &xa, n, a)?;
-        lap(timer, "critic adam+target update, dQ/da");
+        lap(timer, "dQ/da");
 
         // The actor's backward pass beside the encoder's update (critic loss through z, plus
         // beta * KL): the actor's graph has z detached, and neither reads the other's
