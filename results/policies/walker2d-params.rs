@@ -182,12 +182,13 @@ fn csp_exp_f32(x: f32) -> f32 {
 mod csp_kernels {
     //! The `f64` exponential and hyperbolic tangent of the operator set.
     //!
-    //! Every policy ends in `tanh`, and `exp`, `cond` (a sigmoid) and the output transform call
-    //! these two. `libm`'s versions (ports of musl's) are accurate but slow: they divide and
-    //! branch, and they made 70% of a 58-node policy's evaluation. These are branch-light and
-    //! division-free except where the formula needs one, within about 1 ulp of `libm`
-    //! (`tests/kernels.rs` measures and bounds the distance on every range, and checks the special
-    //! values: NaN, infinities, signed zero, overflow and underflow thresholds).
+    //! Every action goes through `tanh`, and the `exp` and `cond` (a sigmoid) operators call `exp`.
+    //! `libm`'s versions (ports of musl's) are accurate but slow, with divisions and branches: in
+    //! `perf`, 68 % of a 58-node policy's `f64` evaluation was spent in them. These divide only
+    //! where the formula itself does, and are as accurate: within 1 ulp (`exp`) and 2 ulp (`tanh`)
+    //! of the correctly rounded result, like libm's and glibc's (`tests/kernels.rs` checks that on
+    //! a 60-digit reference and against both libraries on every range, and the special values:
+    //! NaN, infinities, signed zero, overflow and underflow thresholds).
     //!
     //! `exp` reduces `x = (64 k + j) ln2/64 + r` with `|r| <= ln2/128`, reads `2^(j/64)` from a table
     //! and evaluates `e^r - 1` by its Taylor polynomial of degree 5 (remainder below 2^-56).
