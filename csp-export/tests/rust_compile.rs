@@ -194,7 +194,9 @@ fn the_module_documents_its_formula_and_needs_only_libm() {
             || w.starts_with("csp_runtime::ops")
             || w.starts_with("csp_kernels::")
             || w.starts_with("f64::")
+            || w.starts_with("f32::")
             || w.starts_with("core::f64::consts::")
+            || w.starts_with("core::f32::consts::")
             || w.starts_with("clippy::")
             || w.starts_with("rustfmt::")),
         "{paths:?}"

@@ -14,8 +14,8 @@
 //! with a JSON path, [`EvalError`]) and never panics; the limits are in [`limits`].
 //!
 //! The crate is `#![no_std]` with `alloc`: it links into a bare-metal controller. Float
-//! functions come from `libm`, never from `std`, except the `f64` `exp` and `tanh`, which are
-//! this crate's own ([`kernels`]: faster, and as accurate). The `std` feature only adds
+//! functions come from `libm`, never from `std`, except `exp` and `tanh`, which are this
+//! crate's own ([`kernels`]: faster, and as accurate). The `std` feature only adds
 //! `std::error::Error` impls.
 #![no_std]
 
@@ -44,7 +44,3 @@ pub use ops::{Op, Real};
 pub use policy::{Metadata, Policy};
 pub use program::{LANES, Program};
 pub use validate::{depth_at_most, valid_family, valid_name};
-
-/// The source of [`kernels`], which csp-export's Rust printer emits into generated policies so
-/// that they compute this crate's bits.
-pub const KERNELS_SOURCE: &str = include_str!("kernels.rs");

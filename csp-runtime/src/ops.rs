@@ -105,8 +105,8 @@ macro_rules! impl_real {
         }
     };
 }
-// `f64` takes `exp` and `tanh` from `kernels` (what the evaluation time went into); `f32`,
-// the microcontroller type, stays with `libm` throughout.
+// `exp` and `tanh` come from `kernels` (what the evaluation time went into), in `f32` computed
+// in `f32` only; `sin`, `cos` and `log` from `libm`.
 impl_real!(
     f64,
     libm::sin,
@@ -119,9 +119,9 @@ impl_real!(
     f32,
     libm::sinf,
     libm::cosf,
-    libm::expf,
+    crate::kernels::expf,
     libm::logf,
-    libm::tanhf
+    crate::kernels::tanhf
 );
 
 /// `x` limited to `[lo, hi]`; NaN stays NaN.
@@ -287,7 +287,7 @@ mod tests {
         assert_eq!(div(1.0, 0.01), 100.0);
         assert_eq!(exp(10.0f64), crate::kernels::exp(4.0));
         assert_eq!(exp(-50.0f64), crate::kernels::exp(-10.0));
-        assert_eq!(exp(10.0f32), libm::expf(4.0));
+        assert_eq!(exp(10.0f32), crate::kernels::expf(4.0));
         assert_eq!(log(-1.0f64), libm::log(0.001));
         assert_eq!(cond(0.0, 2.0, 4.0), 3.0);
     }

@@ -1,10 +1,13 @@
-//! `csp_runtime::kernels` (the `f64` `exp` and `tanh`) against correctly rounded results
-//! (`tests/fixtures/kernels_reference.txt`, from `tools/kernels_reference.py`), against two
-//! independent implementations, `libm` (musl's algorithms) and the platform's `std` (glibc on
-//! Linux), on every range the algorithms treat differently, and on the special values.
+//! `csp_runtime::kernels` (`exp` and `tanh`, in `f64` and `f32`). The `f64` ones against
+//! correctly rounded results (`tests/fixtures/kernels_reference.txt`, from
+//! `tools/kernels_reference.py`), against two independent implementations, `libm` (musl's
+//! algorithms) and the platform's `std` (glibc on Linux), on every range the algorithms treat
+//! differently, and on the special values; the `f32` ones against the `f64` ones rounded to
+//! `f32` and against `libm`'s `f32` functions.
 //!
 //! Measured (the tests print it with `--nocapture`): `exp` is within 1 ulp of the correctly
-//! rounded result, like `libm::exp` and glibc's; `tanh` within 2, like `libm::tanh` and glibc's.
+//! rounded result, like `libm::exp` and glibc's; `tanh` within 2, like `libm::tanh` and glibc's;
+//! `expf` within 1 ulp of the reference and `tanhf` within 2, like libm's `expf` and `tanhf`.
 
 use csp_runtime::kernels;
 
@@ -166,4 +169,127 @@ fn special_values_are_those_of_libm() {
     assert_eq!(kernels::tanh(-0.0).to_bits(), (-0.0f64).to_bits());
     assert_eq!(kernels::tanh(22.0), 1.0);
     assert_eq!(kernels::tanh(-22.0), -1.0);
+}
+
+/// Distance in units in the last place of `f32`.
+fn ulps_f32(a: f32, b: f32) -> u32 {
+    assert!(a.is_finite() && b.is_finite(), "{a} vs {b}");
+    let line = |v: f32| {
+        let bits = v.to_bits() as i32;
+        if bits < 0 { i32::MIN - bits } else { bits }
+    };
+    line(a).abs_diff(line(b))
+}
+
+/// The largest distances over `xs`: of the `f32` kernel from the `f64` kernel rounded to `f32`
+/// (a reference within 0.5 ulp of `f32` plus 2 ulp of `f64`), of the kernel from `libm`'s `f32`
+/// function, and of `libm`'s from the reference.
+fn worst_f32(
+    xs: &[f64],
+    ours: fn(f32) -> f32,
+    wide: fn(f64) -> f64,
+    libm: fn(f32) -> f32,
+) -> (u32, u32, u32) {
+    xs.iter().fold((0, 0, 0), |(r, l, lr), &x| {
+        let x = x as f32;
+        let (v, theirs) = (ours(x), libm(x));
+        let reference = wide(f64::from(x)) as f32;
+        (
+            r.max(ulps_f32(v, reference)),
+            l.max(ulps_f32(v, theirs)),
+            lr.max(ulps_f32(theirs, reference)),
+        )
+    })
+}
+
+#[test]
+fn f32_kernels_are_within_one_and_two_ulp_of_the_rounded_f64_results() {
+    for (lo, hi) in [
+        (-10.0, 4.0),
+        (-86.0, 88.0),
+        (-103.0, -86.0),
+        (88.0, 88.72),
+        (-1e-4, 1e-4),
+    ] {
+        let (vs_ref, vs_libm, libm_ref) = worst_f32(
+            &samples(lo, hi, 200_000),
+            kernels::expf,
+            kernels::exp,
+            libm::expf,
+        );
+        eprintln!(
+            "expf on [{lo}, {hi}]: {vs_ref} ulp from the reference, {vs_libm} from libm \
+             (libm {libm_ref} from the reference)"
+        );
+        assert!(
+            vs_ref <= 1 && vs_libm <= 2,
+            "expf on [{lo}, {hi}]: {vs_ref} / {vs_libm}"
+        );
+    }
+    for (lo, hi) in [
+        (-0.55, 0.55),
+        (0.5, 0.6),
+        (-3.0, 3.0),
+        (-12.0, 12.0),
+        (-1e-3, 1e-3),
+    ] {
+        let (vs_ref, vs_libm, libm_ref) = worst_f32(
+            &samples(lo, hi, 200_000),
+            kernels::tanhf,
+            kernels::tanh,
+            libm::tanhf,
+        );
+        eprintln!(
+            "tanhf on [{lo}, {hi}]: {vs_ref} ulp from the reference, {vs_libm} from libm \
+             (libm {libm_ref} from the reference)"
+        );
+        // libm's tanhf is itself up to 2 ulp from the reference.
+        assert!(
+            vs_ref <= 2 && vs_libm <= 4,
+            "tanhf on [{lo}, {hi}]: {vs_ref} / {vs_libm}"
+        );
+    }
+}
+
+#[test]
+fn f32_special_values_are_those_of_libm() {
+    let tiny = f32::from_bits(1);
+    for x in [
+        0.0f32,
+        -0.0,
+        1.0,
+        -1.0,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        88.72283,
+        88.72284,
+        -103.27893,
+        -103.97207,
+        -103.97208,
+        -200.0,
+        200.0,
+        9.0,
+        10.0,
+        -10.0,
+        tiny,
+        -tiny,
+        f32::MIN_POSITIVE,
+    ] {
+        let (e, want) = (kernels::expf(x), libm::expf(x));
+        assert!(
+            e == want || ulps_f32(e, want) <= 1,
+            "expf({x:e}) = {e:e}, libm {want:e}"
+        );
+        let (t, want) = (kernels::tanhf(x), libm::tanhf(x));
+        assert!(
+            t.to_bits() == want.to_bits() || ulps_f32(t, want) <= 1,
+            "tanhf({x:e}) = {t:e}, libm {want:e}"
+        );
+    }
+    assert!(kernels::expf(f32::NAN).is_nan());
+    assert!(kernels::tanhf(f32::NAN).is_nan());
+    assert_eq!(kernels::tanhf(-0.0).to_bits(), (-0.0f32).to_bits());
+    assert_eq!(kernels::tanhf(10.0), 1.0);
+    assert_eq!(kernels::expf(f32::NEG_INFINITY), 0.0);
+    assert_eq!(kernels::expf(f32::INFINITY), f32::INFINITY);
 }

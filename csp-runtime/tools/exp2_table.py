@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Prints EXP2_TABLE of csp-runtime/src/kernels.rs: 2^(j/64) for j = 0..64, each the f64 nearest
+"""Prints EXP2_TABLE of csp-runtime/src/kernels/double.rs: 2^(j/64) for j = 0..64, each the f64 nearest
 the exact value. Python's decimal module computes the powers with 60 significant digits, and
 float() of a Decimal rounds correctly, so every entry is within half an ulp.
 

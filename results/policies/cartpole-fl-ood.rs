@@ -43,7 +43,7 @@ pub fn pre_tanh_f64(obs: &[f64; 4]) -> [f64; 1] {
 /// ```
 pub fn policy_f32(obs: &[f32; 4]) -> [f32; 1] {
     let f = pre_tanh_f32(obs);
-    [libm::tanhf(f[0])]
+    [csp_kernels::tanhf(f[0])]
 }
 
 /// The pre-tanh outputs `f_i(obs)` of [`policy_f32`], one per action dimension.
@@ -59,25 +59,7 @@ pub fn pre_tanh_f32(obs: &[f32; 4]) -> [f32; 1] {
 }
 
 mod csp_kernels {
-    //! The `f64` exponential and hyperbolic tangent of the operator set.
-    //!
-    //! Every action goes through `tanh`, and the `exp` and `cond` (a sigmoid) operators call `exp`.
-    //! `libm`'s versions (ports of musl's) are accurate but slow, with divisions and branches: in
-    //! `perf`, 68 % of a 58-node policy's `f64` evaluation was spent in them. These divide only
-    //! where the formula itself does, and are as accurate: within 1 ulp (`exp`) and 2 ulp (`tanh`)
-    //! of the correctly rounded result, like libm's and glibc's (`tests/kernels.rs` checks that on
-    //! a 60-digit reference and against both libraries on every range, and the special values:
-    //! NaN, infinities, signed zero, overflow and underflow thresholds).
-    //!
-    //! `exp` reduces `x = (64 k + j) ln2/64 + r` with `|r| <= ln2/128`, reads `2^(j/64)` from a table
-    //! and evaluates `e^r - 1` by its Taylor polynomial of degree 5 (remainder below 2^-56).
-    //! `tanh` is `1 - 2/(e^{2|x|} + 1)` where that has no cancellation (`|x| > 0.55`, result above
-    //! one half), and `m / (m + 2)` with `m = e^{2|x|} - 1` below, `m` from a reduction by whole
-    //! powers of two (exact, unlike the table's entries) and a Taylor polynomial of degree 13.
-    //!
-    //! This file is also emitted verbatim into the Rust source csp-export writes (as the module
-    //! `csp_kernels`), so a generated controller computes the runtime's actions bit for bit. Keep
-    //! it self-contained: `core` only, no `use`, no links into the crate, no tests.
+    // csp-runtime's `f64` `exp` and `tanh` (its module `kernels` says how and why).
 
     /// `1 / ln 2`.
     const INV_LN2: f64 = core::f64::consts::LOG2_E;
@@ -211,5 +193,101 @@ mod csp_kernels {
         let p = r + r2 * (low + r4 * mid + r8 * high);
         let s = pow2(n as i64);
         (s - 1.0) + s * p
+    }
+
+    // csp-runtime's `f32` `expf` and `tanhf` (its module `kernels` says how and why).
+
+    /// `1 / ln 2` in `f32`.
+    const INV_LN2_F32: f32 = core::f32::consts::LOG2_E;
+    /// `ln 2` to 15 significant bits: `n * LN2_HI_F32` is exact for `|n| < 2^9`.
+    const LN2_HI_F32: f32 = f32::from_bits(0x3f31_7200);
+    /// `ln 2 - LN2_HI_F32`, rounded.
+    const LN2_LO_F32: f32 = f32::from_bits(0x35bf_be8e);
+    /// `1.5 * 2^23`: adding it rounds an `f32` below 2^22 in magnitude to an integer.
+    const ROUND_SHIFT_F32: f32 = 12_582_912.0;
+    /// Sign bit of an `f32`.
+    const SIGN_F32: u32 = 1 << 31;
+
+    /// `e^x` in `f32` arithmetic only (a Cortex-M4F has no `f64` unit): NaN for NaN, `inf` above
+    /// 88.72, `0` below -103.97 (subnormal results in between). No table: `x = n ln2 + r`,
+    /// `|r| <= ln2/2`, and Taylor to degree 7 (remainder below 2^-27 relative).
+    #[inline]
+    pub fn expf(x: f32) -> f32 {
+        // Results stay normal and finite inside this range.
+        if !(x > -86.0 && x < 88.0) {
+            return expf_outside_normal_range(x);
+        }
+        let (r, n) = expf_reduce(x);
+        let s = pow2f(n);
+        s + s * expm1f_reduced(r)
+    }
+
+    /// `x = n ln2 + r`: returns `(r, n)`, `|r| <= ln2/2` (plus rounding).
+    #[inline(always)]
+    fn expf_reduce(x: f32) -> (f32, i32) {
+        let n = (x * INV_LN2_F32 + ROUND_SHIFT_F32) - ROUND_SHIFT_F32;
+        let r = (x - n * LN2_HI_F32) - n * LN2_LO_F32;
+        (r, n as i32)
+    }
+
+    /// `e^r - 1` for `|r| <= ln2/2`: Taylor to degree 7.
+    #[inline(always)]
+    fn expm1f_reduced(r: f32) -> f32 {
+        let r2 = r * r;
+        let low = (0.5 + r * (1.0 / 6.0)) + r2 * (1.0 / 24.0 + r * (1.0 / 120.0));
+        let high = 1.0 / 720.0 + r * (1.0 / 5040.0);
+        r + r2 * (low + (r2 * r2) * high)
+    }
+
+    /// [`expf`] where the result overflows, is subnormal or zero, or `x` is NaN.
+    #[cold]
+    fn expf_outside_normal_range(x: f32) -> f32 {
+        if x.is_nan() {
+            return x;
+        }
+        if x > 88.722_84 {
+            return f32::INFINITY;
+        }
+        if x < -103.972_08 {
+            return 0.0;
+        }
+        let (r, n) = expf_reduce(x);
+        let (n, last) = if n > 0 {
+            (n - 1, 2.0)
+        } else {
+            (n + 100, pow2f(-100))
+        };
+        let s = pow2f(n);
+        (s + s * expm1f_reduced(r)) * last
+    }
+
+    /// `2^n` for `-126 <= n <= 127`.
+    #[inline(always)]
+    fn pow2f(n: i32) -> f32 {
+        f32::from_bits(((n + 127) as u32) << 23)
+    }
+
+    /// `tanh(x)` in `f32` arithmetic only: NaN for NaN, `±1` for `|x| >= 10`, `x` itself for
+    /// `|x| < 2^-12`; otherwise the two formulas of the `f64` `tanh`.
+    #[inline]
+    pub fn tanhf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        let t = if a <= 0.55 {
+            if a < 2.441_406_2e-4 {
+                return x;
+            }
+            // e^y - 1 for y = 2a <= 1.1: y = n ln2 + r with n in 0..=2, then (2^n - 1) + 2^n (e^r - 1).
+            let (r, n) = expf_reduce(2.0 * a);
+            let s = pow2f(n);
+            let m = (s - 1.0) + s * expm1f_reduced(r);
+            m / (m + 2.0)
+        } else if a < 10.0 {
+            1.0 - 2.0 / (expf(2.0 * a) + 1.0)
+        } else if a.is_nan() {
+            return x;
+        } else {
+            1.0
+        };
+        f32::from_bits(t.to_bits() | (x.to_bits() & SIGN_F32))
     }
 }

@@ -67,13 +67,12 @@ impl Float {
         }
     }
 
-    /// The runtime's function `f` (`exp` or `tanh`) for this type: csp-runtime's
-    /// own kernel for `f64` (emitted with the module, see [`kernels_module`]), `libm`'s for
-    /// `f32`.
+    /// The runtime's function `f` (`exp` or `tanh`) for this type: csp-runtime's own kernel
+    /// (emitted with the module, see [`kernels_module`]), named as libm names them.
     fn kernel(self, f: &str) -> String {
         match self {
             Float::F64 => format!("csp_kernels::{f}"),
-            Float::F32 => self.libm(f),
+            Float::F32 => format!("csp_kernels::{f}f"),
         }
     }
 }
@@ -210,23 +209,34 @@ pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
             helpers(&mut out, float, &ops);
         }
     }
-    if opts.f64 {
-        kernels_module(&mut out);
+    if opts.f64 || opts.f32 {
+        kernels_module(&mut out, opts);
     }
     out
 }
 
-/// csp-runtime's `f64` `exp` and `tanh` (`csp_runtime::kernels`), its source verbatim in a
-/// module: the emitted `f64` functions then compute the runtime's bits, with `libm` and `core`
-/// only.
-fn kernels_module(out: &mut String) {
+/// csp-runtime's `exp` and `tanh` (`csp_runtime::kernels`) for the float types `opts` asks for,
+/// their source verbatim in a module: the emitted functions then compute the runtime's bits,
+/// with `libm` and `core` only.
+fn kernels_module(out: &mut String, opts: RustOptions) {
     let _ = writeln!(out);
     let _ = writeln!(out, "mod csp_kernels {{");
-    for line in csp_runtime::KERNELS_SOURCE.lines() {
-        if line.is_empty() {
+    let sources = [
+        (opts.f64, csp_runtime::kernels::F64_SOURCE),
+        (opts.f32, csp_runtime::kernels::F32_SOURCE),
+    ];
+    let mut first = true;
+    for (_, source) in sources.iter().filter(|(wanted, _)| *wanted) {
+        if !first {
             let _ = writeln!(out);
-        } else {
-            let _ = writeln!(out, "    {line}");
+        }
+        first = false;
+        for line in source.lines() {
+            if line.is_empty() {
+                let _ = writeln!(out);
+            } else {
+                let _ = writeln!(out, "    {line}");
+            }
         }
     }
     let _ = writeln!(out, "}}");
@@ -529,7 +539,7 @@ pub const ACTION_DIM: usize = 1;
 /// `div`: csp-runtime's regularized operators (clamped factors, guarded denominators; see `csp_runtime::ops`).
 pub fn policy_f32(obs: &[f32; 2]) -> [f32; 1] {{
     let f = pre_tanh_f32(obs);
-    [libm::tanhf(f[0])]
+    [csp_kernels::tanhf(f[0])]
 }}
 
 /// The pre-tanh outputs `f_i(obs)` of [`policy_f32`], one per action dimension.
@@ -547,6 +557,14 @@ fn csp_div_f32(a: f32, b: f32) -> f32 {{
 ",
             env!("CARGO_PKG_VERSION")
         );
-        assert_eq!(code, expect);
+        let mut kernels = String::new();
+        kernels_module(
+            &mut kernels,
+            RustOptions {
+                f64: false,
+                f32: true,
+            },
+        );
+        assert_eq!(code, expect + &kernels);
     }
 }
