@@ -6,7 +6,8 @@
 //! where the formula itself does, and are as accurate: within 1 ulp (`exp`) and 2 ulp (`tanh`)
 //! of the correctly rounded result, like libm's and glibc's (`tests/kernels.rs` checks that on
 //! a 60-digit reference and against both libraries on every range, and the special values:
-//! NaN, infinities, signed zero, overflow and underflow thresholds).
+//! NaN, infinities, signed zero, overflow and underflow thresholds; the `f32` ones against the
+//! `f64` ones rounded, and against libm's `f32` functions).
 //!
 //! `exp` reduces `x = (64 k + j) ln2/64 + r` with `|r| <= ln2/128`, reads `2^(j/64)` from a table
 //! and evaluates `e^r - 1` by its Taylor polynomial of degree 5 (remainder below 2^-56).
@@ -14,8 +15,8 @@
 //! one half), and `m / (m + 2)` with `m = e^{2|x|} - 1` below, `m` from a reduction by whole
 //! powers of two (exact, unlike the table's entries) and a Taylor polynomial of degree 13.
 //!
-//! The `f32` ones compute in `f32` only (a Cortex-M4F has no `f64` unit), by the same formulas
-//! without the table (`e^r - 1` to degree 7 on `|r| <= ln2/2`).
+//! The `f32` ones compute in `f32` only (a Cortex-M4F has no `f64` unit), without the table:
+//! `e^r - 1` to degree 7 on `|r| <= ln2/2`, and `tanh` as `m / (m + 2)` on its whole range.
 //!
 //! The two files `double.rs` and `single.rs` are also emitted verbatim into the Rust source
 //! csp-export writes (inside a module `csp_kernels`, the files its functions use), so a

@@ -267,22 +267,19 @@ mod csp_kernels {
         f32::from_bits(((n + 127) as u32) << 23)
     }
 
-    /// `tanh(x)` in `f32` arithmetic only: NaN for NaN, `±1` for `|x| >= 10`, `x` itself for
-    /// `|x| < 2^-12`; otherwise the two formulas of the `f64` `tanh`.
+    /// `tanh(x)` in `f32` arithmetic only: NaN for NaN, `±1` for `|x| >= 10`, otherwise
+    /// `m / (m + 2)` with `m = e^{2|x|} - 1 = (2^n - 1) + 2^n (e^r - 1)`: one formula below 10
+    /// (the `f64` `tanh` needs two, to keep a cheap polynomial above 0.55). `2^n - 1` is exact
+    /// while it matters (`n <= 24`), `m`'s relative error stays within about 1.3 times that of
+    /// `e^r - 1`, and for large `m` the quotient is insensitive to it.
     #[inline]
     pub fn tanhf(x: f32) -> f32 {
         let a = f32::from_bits(x.to_bits() & !SIGN_F32);
-        let t = if a <= 0.55 {
-            if a < 2.441_406_2e-4 {
-                return x;
-            }
-            // e^y - 1 for y = 2a <= 1.1: y = n ln2 + r with n in 0..=2, then (2^n - 1) + 2^n (e^r - 1).
+        let t = if a < 10.0 {
             let (r, n) = expf_reduce(2.0 * a);
             let s = pow2f(n);
             let m = (s - 1.0) + s * expm1f_reduced(r);
             m / (m + 2.0)
-        } else if a < 10.0 {
-            1.0 - 2.0 / (expf(2.0 * a) + 1.0)
         } else if a.is_nan() {
             return x;
         } else {
