@@ -181,6 +181,7 @@ fn csp_cond_f32(a: f32, b: f32, c: f32) -> f32 {
     s * b + (1.0 - s) * c
 }
 
+#[allow(dead_code)]
 mod csp_kernels {
     // csp-runtime's `f64` `exp` and `tanh` (its module `kernels` says how and why).
 

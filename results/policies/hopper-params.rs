@@ -121,6 +121,7 @@ fn csp_div_f32(a: f32, b: f32) -> f32 {
     if b < 0.01 { 0.0 } else { a / b }
 }
 
+#[allow(dead_code)]
 mod csp_kernels {
     // csp-runtime's `f64` `exp` and `tanh` (its module `kernels` says how and why).
 

@@ -105,6 +105,7 @@ fn csp_log_f32(x: f32) -> f32 {
     libm::logf(if x < 0.001 { 0.001 } else { x })
 }
 
+#[allow(dead_code)]
 mod csp_kernels {
     // csp-runtime's `f64` `exp` and `tanh` (its module `kernels` says how and why).
 

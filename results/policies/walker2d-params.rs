@@ -179,6 +179,7 @@ fn csp_exp_f32(x: f32) -> f32 {
     csp_kernels::expf(csp_clamp_f32(x, -10.0, 4.0))
 }
 
+#[allow(dead_code)]
 mod csp_kernels {
     // csp-runtime's `f64` `exp` and `tanh` (its module `kernels` says how and why).
 

@@ -220,6 +220,8 @@ pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
 /// with `libm` and `core` only.
 fn kernels_module(out: &mut String, opts: RustOptions) {
     let _ = writeln!(out);
+    // `expf` is unused where no formula calls `exp` or `cond` (`tanhf` does not need it).
+    let _ = writeln!(out, "#[allow(dead_code)]");
     let _ = writeln!(out, "mod csp_kernels {{");
     let sources = [
         (opts.f64, csp_runtime::kernels::F64_SOURCE),

@@ -58,6 +58,7 @@ pub fn pre_tanh_f32(obs: &[f32; 4]) -> [f32; 1] {
     ]
 }
 
+#[allow(dead_code)]
 mod csp_kernels {
     // csp-runtime's `f64` `exp` and `tanh` (its module `kernels` says how and why).
 
