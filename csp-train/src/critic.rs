@@ -88,9 +88,13 @@ impl QNet {
         let last = self.layers.len() - 1;
         for i in 0..self.layers.len() {
             let (w, b) = self.layer(i);
-            let y = h.matmul(&w)?.broadcast_add(&b)?;
+            let y = h.matmul(&w)?;
             inputs.push(h);
-            h = if i < last { y.relu()? } else { y };
+            h = if i < last {
+                crate::fused::bias_relu(y, &b)?
+            } else {
+                y.broadcast_add(&b)?
+            };
         }
         Ok((h, Tape { inputs }))
     }
@@ -121,7 +125,7 @@ impl QNet {
                 // Through the ReLU that produced x: its output is positive exactly where it
                 // passed the gradient.
                 let (w, _) = self.layer(i);
-                g = (g.matmul(&w.t()?)? * x.sign()?)?;
+                g = crate::fused::relu_grad(g.matmul(&w.t()?)?, x)?;
             } else if input {
                 let (w, _) = self.layer(0);
                 d_input = Some(g.matmul(&w.t()?)?);

@@ -1,0 +1,99 @@
+//! The critics' fused element-wise steps against candle's operators, side by side.
+//!
+//! ```text
+//! cargo bench -p csp-train --bench fused
+//! ```
+//!
+//! One hidden layer of a paper-size critic on a meta-batch (10 x 256 = 2560 rows, 300 wide):
+//! forward `relu(x W + b)` and backward `(g W^T) * sign(x)`, each written with candle's
+//! operators and with [`csp_train::fused`]. The two forms alternate in rounds and the medians
+//! of the rounds are compared, so a slow spell of the shared machine hits both. Threads and
+//! allocator are the `csp-train` binary's: products on `RAYON_NUM_THREADS`, element-wise ops
+//! on one thread (`CANDLE_NUM_THREADS=1` unless set).
+
+use anyhow::Result;
+use candle_core::{DType, Device, Tensor};
+use csp_train::fused::{bias_relu, relu_grad};
+use std::time::Instant;
+
+/// The allocator of the `csp-train` binary (`csp_train::allocator`).
+#[global_allocator]
+static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Allocator;
+
+const ROWS: usize = 2560;
+const WIDTH: usize = 300;
+const ROUNDS: usize = 31;
+const CALLS: usize = 20;
+
+/// Milliseconds per call of `f`, timed over `CALLS` calls.
+fn time(mut f: impl FnMut() -> Result<Tensor>) -> Result<f64> {
+    let t0 = Instant::now();
+    for _ in 0..CALLS {
+        std::hint::black_box(f()?);
+    }
+    Ok(t0.elapsed().as_secs_f64() * 1000.0 / CALLS as f64)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() -> Result<()> {
+    csp_train::allocator::keep_freed_memory();
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        // SAFETY: first thing in `main`, before any thread exists.
+        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
+    }
+    let dev = Device::Cpu;
+    let x = Tensor::randn(0f32, 1.0, (ROWS, WIDTH), &dev)?;
+    let w = Tensor::randn(0f32, 0.06, (WIDTH, WIDTH), &dev)?;
+    let b = Tensor::randn(0f32, 0.1, WIDTH, &dev)?;
+    let h = x.matmul(&w)?.relu()?;
+    let g = Tensor::randn(0f32, 1.0, (ROWS, WIDTH), &dev)?;
+    let wt = w.t()?;
+
+    type Case<'a> = (&'a str, Box<dyn Fn() -> Result<Tensor> + 'a>);
+    let cases: [(Case, Case); 2] = [
+        (
+            (
+                "forward, candle ops",
+                Box::new(|| Ok(x.matmul(&w)?.broadcast_add(&b)?.relu()?)),
+            ),
+            ("forward, fused", Box::new(|| bias_relu(x.matmul(&w)?, &b))),
+        ),
+        (
+            (
+                "backward, candle ops",
+                Box::new(|| Ok((g.matmul(&wt)? * h.sign()?)?)),
+            ),
+            (
+                "backward, fused",
+                Box::new(|| relu_grad(g.matmul(&wt)?, &h)),
+            ),
+        ),
+    ];
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "?".into());
+    println!("one critic layer, {ROWS} x {WIDTH}, f32, RAYON_NUM_THREADS={threads}");
+    for ((name_a, a), (name_b, b)) in &cases {
+        // The fused results must be candle's, or the comparison means nothing.
+        let diff = (a()? - b()?)?.abs()?.max_all()?.to_dtype(DType::F64)?;
+        assert_eq!(
+            diff.to_scalar::<f64>()?,
+            0.0,
+            "{name_b} differs from {name_a}"
+        );
+        let (mut ta, mut tb) = (Vec::new(), Vec::new());
+        for _ in 0..ROUNDS {
+            ta.push(time(a)?);
+            tb.push(time(b)?);
+        }
+        let (ma, mb) = (median(&mut ta), median(&mut tb));
+        println!("  {name_a:<22} {ma:7.3} ms");
+        println!(
+            "  {name_b:<22} {mb:7.3} ms   candle / fused = {:.2}",
+            ma / mb
+        );
+    }
+    Ok(())
+}

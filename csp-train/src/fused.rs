@@ -1,0 +1,238 @@
+//! The critics' element-wise steps, fused into one pass over a product's fresh output.
+//!
+//! A hidden layer of a critic is `relu(x W + b)` and its backward step `(g W^T) * sign(x)`.
+//! Written with candle's operators, each costs the product plus two more full passes over a
+//! `[rows, 300]` tensor, each reading it and writing a new one (`broadcast_add` then `relu`;
+//! `sign` then `*`). On the paper sizes these tensors are 3 MB. Here the product's output,
+//! which nothing else holds yet, is overwritten in place in one pass. `cargo bench -p
+//! csp-train --bench fused` times one paper-size layer (2560 x 300) both ways: on the project's
+//! 2-core machine (2026-12-19) the fused forward was 1.16x and the fused backward 1.08x
+//! faster with 2 threads (5.67 against 4.90 ms, 6.11 against 5.64 ms), 1.05x and 1.03x with 1.
+//!
+//! Each fused step computes, element by element, exactly candle's operations (`(y + b).max(0)`;
+//! `g * (f32::from(x > 0) - f32::from(x < 0))`), so training is bit for bit what it was. Off
+//! the CPU, and for layouts the kernels do not handle, they fall back to those operators.
+
+use anyhow::Result;
+use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, bail};
+
+/// `relu(y + b)` for `y: [rows, out]` and `b: [out]`, overwriting `y` where it can.
+///
+/// `y` must be a tensor nothing else reads (a product's output): it is consumed.
+pub fn bias_relu(y: Tensor, b: &Tensor) -> Result<Tensor> {
+    if fusable(&y, b)? {
+        y.inplace_op2(b, &BiasRelu)?;
+        Ok(y)
+    } else {
+        Ok(y.broadcast_add(b)?.relu()?)
+    }
+}
+
+/// `g * sign(x)`, the gradient through the ReLU whose output is `x` (both `[rows, out]`),
+/// overwriting `g` where it can.
+///
+/// `g` must be a tensor nothing else reads (a product's output): it is consumed.
+pub fn relu_grad(g: Tensor, x: &Tensor) -> Result<Tensor> {
+    if fusable(&g, x)? && g.dims() == x.dims() {
+        g.inplace_op2(x, &ReluGrad)?;
+        Ok(g)
+    } else {
+        Ok((g * x.sign()?)?)
+    }
+}
+
+/// Whether the kernels below handle `dst` and `src`: both contiguous on the CPU, in the same
+/// float dtype, `dst` two-dimensional with rows as long as `src`'s last dimension.
+fn fusable(dst: &Tensor, src: &Tensor) -> Result<bool> {
+    let float = matches!(
+        dst.dtype(),
+        candle_core::DType::F32 | candle_core::DType::F64
+    );
+    Ok(dst.device().is_cpu()
+        && float
+        && dst.dtype() == src.dtype()
+        && dst.is_contiguous()
+        && src.is_contiguous()
+        && dst.rank() == 2
+        && src.dims().last() == Some(&dst.dim(1)?))
+}
+
+/// The contiguous elements of a storage of one float type.
+fn slice_mut<'a, T>(data: &'a mut [T], layout: &Layout) -> candle_core::Result<&'a mut [T]> {
+    match layout.contiguous_offsets() {
+        Some((start, end)) => Ok(&mut data[start..end]),
+        None => bail!("fused kernel: non-contiguous destination"),
+    }
+}
+
+fn slice<'a, T>(data: &'a [T], layout: &Layout) -> candle_core::Result<&'a [T]> {
+    match layout.contiguous_offsets() {
+        Some((start, end)) => Ok(&data[start..end]),
+        None => bail!("fused kernel: non-contiguous source"),
+    }
+}
+
+/// Applies `f(dst_element, src_element)` with `src` repeated along `dst` (the same length, or
+/// one row of it), in `f32` or `f64`.
+fn zip_in_place(
+    dst: &mut CpuStorage,
+    dst_layout: &Layout,
+    src: &CpuStorage,
+    src_layout: &Layout,
+    f32_op: impl Fn(f32, f32) -> f32,
+    f64_op: impl Fn(f64, f64) -> f64,
+) -> candle_core::Result<()> {
+    fn run<T: Copy>(d: &mut [T], s: &[T], f: impl Fn(T, T) -> T) -> candle_core::Result<()> {
+        if s.is_empty() || !d.len().is_multiple_of(s.len()) {
+            bail!(
+                "fused kernel: {} elements over rows of {}",
+                d.len(),
+                s.len()
+            );
+        }
+        for row in d.chunks_exact_mut(s.len()) {
+            for (v, &w) in row.iter_mut().zip(s) {
+                *v = f(*v, w);
+            }
+        }
+        Ok(())
+    }
+    match (dst, src) {
+        (CpuStorage::F32(d), CpuStorage::F32(s)) => {
+            run(slice_mut(d, dst_layout)?, slice(s, src_layout)?, f32_op)
+        }
+        (CpuStorage::F64(d), CpuStorage::F64(s)) => {
+            run(slice_mut(d, dst_layout)?, slice(s, src_layout)?, f64_op)
+        }
+        _ => bail!("fused kernel: expected two f32 or two f64 tensors"),
+    }
+}
+
+/// `y = (y + b).max(0)`, `b` one row.
+struct BiasRelu;
+
+impl InplaceOp2 for BiasRelu {
+    fn name(&self) -> &'static str {
+        "bias-relu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        y: &mut CpuStorage,
+        y_layout: &Layout,
+        b: &CpuStorage,
+        b_layout: &Layout,
+    ) -> candle_core::Result<()> {
+        zip_in_place(
+            y,
+            y_layout,
+            b,
+            b_layout,
+            |v, w| (v + w).max(0.0),
+            |v, w| (v + w).max(0.0),
+        )
+    }
+}
+
+/// `g = g * sign(x)`, `x` of `g`'s shape; `sign` as candle's (0 at 0).
+struct ReluGrad;
+
+impl InplaceOp2 for ReluGrad {
+    fn name(&self) -> &'static str {
+        "relu-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        g: &mut CpuStorage,
+        g_layout: &Layout,
+        x: &CpuStorage,
+        x_layout: &Layout,
+    ) -> candle_core::Result<()> {
+        zip_in_place(
+            g,
+            g_layout,
+            x,
+            x_layout,
+            |v, x| v * (f32::from(x > 0.0) - f32::from(x < 0.0)),
+            |v, x| v * (f64::from(x > 0.0) - f64::from(x < 0.0)),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device};
+
+    /// Values with both signs, zeros of both signs, and a NaN.
+    fn grid(rows: usize, cols: usize, dtype: DType) -> Tensor {
+        let v: Vec<f64> = (0..rows * cols)
+            .map(|i| match i % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                2 if i == 2 => f64::NAN,
+                _ => ((i * 37 % 23) as f64 - 11.0) * 0.173,
+            })
+            .collect();
+        Tensor::from_vec(v, (rows, cols), &Device::Cpu)
+            .unwrap()
+            .to_dtype(dtype)
+            .unwrap()
+    }
+
+    fn same_bits(a: &Tensor, b: &Tensor) {
+        let a: Vec<f64> = a
+            .flatten_all()
+            .unwrap()
+            .to_dtype(DType::F64)
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let b: Vec<f64> = b
+            .flatten_all()
+            .unwrap()
+            .to_dtype(DType::F64)
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+    }
+
+    #[test]
+    fn fused_steps_equal_candles_operators_bit_for_bit() {
+        for dtype in [DType::F32, DType::F64] {
+            let y = grid(5, 6, dtype);
+            let b = grid(1, 6, dtype)
+                .squeeze(0)
+                .unwrap()
+                .affine(0.5, 0.1)
+                .unwrap();
+            let want = y.broadcast_add(&b).unwrap().relu().unwrap();
+            same_bits(&bias_relu(y.copy().unwrap(), &b).unwrap(), &want);
+
+            let g = grid(5, 6, dtype).affine(-1.3, 0.2).unwrap();
+            let x = grid(5, 6, dtype);
+            let want = (&g * x.sign().unwrap()).unwrap();
+            same_bits(&relu_grad(g.copy().unwrap(), &x).unwrap(), &want);
+        }
+    }
+
+    #[test]
+    fn the_fused_steps_write_into_their_input() {
+        let y = grid(3, 4, DType::F32);
+        let b = Tensor::ones(4, DType::F32, &Device::Cpu).unwrap();
+        let out = bias_relu(y.clone(), &b).unwrap();
+        // `y` and `out` are one storage: `y` now holds the result too.
+        same_bits(&y, &out);
+    }
+
+    #[test]
+    fn layouts_the_kernels_do_not_take_fall_back_to_candle() {
+        let y = grid(4, 3, DType::F32).t().unwrap(); // not contiguous
+        let b = Tensor::ones(4, DType::F32, &Device::Cpu).unwrap();
+        let want = y.broadcast_add(&b).unwrap().relu().unwrap();
+        same_bits(&bias_relu(y, &b).unwrap(), &want);
+    }
+}
