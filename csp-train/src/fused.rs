@@ -181,23 +181,18 @@ mod tests {
             .unwrap()
     }
 
+    /// The bit patterns of `t`'s elements, widened to `f64` (exact for `f32`).
+    fn bits(t: &Tensor) -> Vec<u64> {
+        let v: Vec<f64> = t
+            .flatten_all()
+            .and_then(|t| t.to_dtype(DType::F64))
+            .and_then(|t| t.to_vec1())
+            .unwrap();
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
     fn same_bits(a: &Tensor, b: &Tensor) {
-        let a: Vec<f64> = a
-            .flatten_all()
-            .unwrap()
-            .to_dtype(DType::F64)
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        let b: Vec<f64> = b
-            .flatten_all()
-            .unwrap()
-            .to_dtype(DType::F64)
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(bits(a), bits(b));
     }
 
     #[test]
