@@ -11,7 +11,8 @@
 //! * [`config`]: the one configuration struct, its CPU and paper settings, the CLI overrides.
 //! * [`collect`], [`host`], [`replay`]: rollouts of the host-side policy into per-task buffers.
 //! * [`encoder`], [`symbolic`], [`actor`], [`critic`]: the networks; [`nn`] and [`params`]
-//!   their building blocks; [`fused`] the critics' fused element-wise steps; [`optim`] Adam; [`noise`] seeded random tensors.
+//!   their building blocks; [`fused`] the critics' fused element-wise steps; [`optim`] Adam;
+//!   [`noise`] seeded random tensors.
 //! * [`sac`]: one gradient step on a meta-batch; [`schedule`]: temperature and L0 target.
 //! * [`trainer`]: the loop (Algorithm 1 with PEARL's data schedule), with [`metrics`],
 //!   [`plots`] and [`checkpoint`]s; [`evaluate`]: the evaluation protocol.
