@@ -17,6 +17,7 @@
 //!    from the box and from rollouts; [`export`] runs stages 2-5 and refuses on mismatch.
 //! 6. [`mod@print`]: Rust, LaTeX and text (JSON is csp-runtime's own format).
 //!
+//! [`reprint`] prints an existing policy file in another format (`--policy`), without a model.
 //! [`stats`] summarises many tasks of a run like the paper's tables; [`model`] is the trait
 //! the pipeline reads a model through (implemented by `csp_train::CspModel`).
 
@@ -27,6 +28,7 @@ pub mod interval;
 pub mod model;
 pub mod print;
 pub mod prune;
+pub mod reprint;
 pub mod simplify;
 pub mod stats;
 pub mod verify;

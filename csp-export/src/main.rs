@@ -3,13 +3,13 @@
 
 use anyhow::{Context, Result, anyhow};
 use clap::{Parser, ValueEnum};
-use csp_export::context;
 use csp_export::export::{Digits, ExportError, ExportOptions, Exported, export_task};
 use csp_export::print::rust::RustOptions;
 use csp_export::print::{self, Format};
 use csp_export::prune::{DEFAULT_MAX_NODES, DEFAULT_MIN_WEIGHT, PruneError, PruneOptions};
 use csp_export::stats::{self, TaskStats};
 use csp_export::verify::DEFAULT_TOLERANCE;
+use csp_export::{context, reprint};
 use csp_train::CspModel;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -28,6 +28,9 @@ gives), keeps the paths with selection probability p > 0.5 whose weight is above
 simplifies the formulas (exactly, on the observation box), verifies them against the trained
 network's own forward pass on thousands of states, and prints them. Nothing is written unless
 verification passes.
+
+With --policy FILE an existing policy (csp-runtime's text or JSON format, e.g. one edited by
+hand) is printed in another format instead, with no model: `csp-export --policy p.txt -o p.rs`.
 
 With --all-test-tasks (and --model) every test task of the run is exported: --stats prints the
 paper's statistics (selected paths per task and action, paths selected in at least 90% of
@@ -63,7 +66,7 @@ struct Args {
     #[arg(
         long,
         value_name = "CTX.json",
-        required_unless_present = "all_test_tasks"
+        required_unless_present_any = ["all_test_tasks", "policy"]
     )]
     task: Option<PathBuf>,
 
@@ -128,6 +131,18 @@ struct Args {
     /// Device for the model: cpu or cuda (needs the `cuda` feature)
     #[arg(long, default_value = "cpu")]
     device: String,
+
+    /// Print an existing policy file (csp-runtime's text or JSON format) in another format,
+    /// without a model: the formulas as written, not pruned, simplified or verified
+    #[arg(
+        long,
+        value_name = "FILE",
+        conflicts_with_all = [
+            "task", "model", "all_test_tasks", "digits", "min_weight", "tolerance",
+            "box_states", "rollouts", "max_nodes", "seed", "device",
+        ]
+    )]
+    policy: Option<PathBuf>,
 }
 
 fn parse_digits(s: &str) -> Result<Digits, String> {
@@ -258,6 +273,13 @@ fn run(args: &Args) -> Result<(), Failure> {
             args.min_weight
         )));
     }
+    let rust_opts = RustOptions {
+        f64: args.rust_float != FloatArg::F32,
+        f32: args.rust_float != FloatArg::F64,
+    };
+    if let Some(path) = &args.policy {
+        return reprint(path, format, rust_opts, args.output.as_deref());
+    }
     let digits = args.digits.unwrap_or(match format {
         Format::Json | Format::Rust => Digits::Exact,
         Format::Latex | Format::Text => Digits::Auto,
@@ -275,10 +297,6 @@ fn run(args: &Args) -> Result<(), Failure> {
     opts.rollouts.with_policy = args.rollouts.div_ceil(2);
     opts.rollouts.random = args.rollouts / 2;
     opts.rollouts.seed = args.seed;
-    let rust_opts = RustOptions {
-        f64: args.rust_float != FloatArg::F32,
-        f32: args.rust_float != FloatArg::F64,
-    };
     let dev = device(&args.device)?;
 
     if args.all_test_tasks {
@@ -296,7 +314,25 @@ fn run(args: &Args) -> Result<(), Failure> {
     let exported = export_task(&model, &input, &opts)
         .map_err(|e| export_failure(e, &ctx_path.display().to_string()))?;
     let text = render(&exported, format, rust_opts);
-    match &args.output {
+    write_out(args.output.as_deref(), &text)
+}
+
+/// `--policy FILE`: the policy printed in `format`, to `output` or stdout.
+fn reprint(
+    path: &Path,
+    format: Format,
+    rust_opts: RustOptions,
+    output: Option<&Path>,
+) -> Result<(), Failure> {
+    let policy = reprint::load(path).map_err(|e| Failure::input(anyhow!(e)))?;
+    let source = path.display().to_string();
+    let doc = reprint::document(&policy, &source);
+    let text = print::render(&doc, format, rust_opts, &reprint::latex_names(&policy));
+    write_out(output, &text)
+}
+
+fn write_out(output: Option<&Path>, text: &str) -> Result<(), Failure> {
+    match output {
         Some(path) => write_atomic(path, text.as_bytes()).map_err(Failure::output),
         None => write_stdout(text.as_bytes()).map_err(Failure::output),
     }

@@ -405,9 +405,60 @@ fn help_explains_formats_and_exit_codes() {
         "--model",
         "--format",
         "--all-test-tasks",
+        "--policy",
         "Exit codes",
         "p > 0.5",
     ] {
         assert!(out.stdout.contains(needle), "{needle} missing from --help");
     }
+}
+
+/// `--policy`: a policy file (text or JSON) printed in another format, without a model.
+#[test]
+fn a_policy_file_is_printed_in_every_format() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "version: 1\nfamily: cartpole-fl-ood\nobs x0: x in [-4.8, 4.8]\nobs x1: x_dot\n\
+        obs x2: theta in [-0.42, 0.42]\nobs x3: theta_dot\n\
+        a0 = tanh(1.5*x2 + 0.3*sin(x3) - 0.2*mul(x0, x1))\n";
+    std::fs::write(dir.path().join("p.txt"), text).unwrap();
+    let policy = Policy::parse(text).unwrap();
+
+    let out = run_in(dir.path(), &["--policy", "p.txt"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(
+        out.stdout
+            .contains("pub fn policy_f64(obs: &[f64; 4]) -> [f64; 1]")
+    );
+    assert!(out.stdout.contains("printed from p.txt as written"));
+
+    let out = run_in(dir.path(), &["--policy", "p.txt", "-o", "p.json"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    let json = std::fs::read_to_string(dir.path().join("p.json")).unwrap();
+    assert_eq!(Policy::from_json(&json).unwrap(), policy);
+    // And back from the JSON file, as the text format.
+    let out = run_in(dir.path(), &["--policy", "p.json", "--format", "text"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert_eq!(Policy::parse(&out.stdout).unwrap(), policy.canonical());
+
+    let out = run_in(dir.path(), &["--policy", "p.txt", "--format", "latex"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(out.stdout.contains("\\begin{equation}"), "{}", out.stdout);
+}
+
+#[test]
+fn a_bad_policy_file_fails_with_its_place() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.txt"),
+        "version: 1\nobs x0:\na0 = tanh(x0 +)\n",
+    )
+    .unwrap();
+    let out = run_in(dir.path(), &["--policy", "bad.txt", "-o", "p.rs"]);
+    assert_fails(&out, 3, "bad.txt: line 3, column 15");
+    assert!(!dir.path().join("p.rs").exists());
+    let out = run_in(dir.path(), &["--policy", "missing.json"]);
+    assert_fails(&out, 3, "missing.json");
+    // The model's options make no sense without a model.
+    let out = run_in(dir.path(), &["--policy", "bad.txt", "--tolerance", "1e-3"]);
+    assert_fails(&out, 2, "cannot be used with");
 }

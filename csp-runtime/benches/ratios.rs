@@ -162,33 +162,54 @@ fn main() {
                 .unwrap_or(f64::NAN)
         };
         let c64 = by("csp compiled f64", &medians);
-        summary.push((
-            case.name,
-            c64,
-            by("csp compiled f32", &medians),
-            by("fasteval compiled (unsafe-vars)", &medians) / c64,
-            by("csp tree f64", &medians),
-            by("csp parse text", &medians),
-            by("candle MLP batch 1", &medians) / c64,
+        summary.push(SummaryRow {
+            policy: case.name,
+            compiled_f64: c64,
+            compiled_f32: by("csp compiled f32", &medians),
+            generated_f64: by("generated Rust f64", &medians),
+            fasteval_ratio: by("fasteval compiled (unsafe-vars)", &medians) / c64,
+            tree_f64: by("csp tree f64", &medians),
+            parse_text: by("csp parse text", &medians),
+            mlp_ratio: by("candle MLP batch 1", &medians) / c64,
             // The MLP may run on several threads (RAYON_NUM_THREADS): wall time too.
-            by("candle MLP batch 1", &wall) / by("csp compiled f64", &wall),
-        ));
+            mlp_ratio_wall: by("candle MLP batch 1", &wall) / by("csp compiled f64", &wall),
+        });
     }
     println!("\nSummary (CPU-time medians; the last column wall-time medians):\n");
     println!(
-        "| policy | compiled f64 | compiled f32 | fasteval (unsafe-vars) / compiled f64 | tree f64 \
-         | parse text | MLP / compiled f64 | MLP / compiled f64, wall |"
+        "| policy | compiled f64 | compiled f32 | generated Rust f64 | compiled f64 / generated \
+         | fasteval (unsafe-vars) / compiled f64 | tree f64 | parse text | MLP / compiled f64 \
+         | MLP / compiled f64, wall |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
-    for (name, c64, c32, fe, tree, parse, mlp, mlp_wall) in summary {
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for r in summary {
         println!(
-            "| {name} | {} | {} | {fe:.1}x | {} | {} | {mlp:.0}x | {mlp_wall:.0}x |",
-            human(c64),
-            human(c32),
-            human(tree),
-            human(parse),
+            "| {} | {} | {} | {} | {:.2}x | {:.1}x | {} | {} | {:.0}x | {:.0}x |",
+            r.policy,
+            human(r.compiled_f64),
+            human(r.compiled_f32),
+            human(r.generated_f64),
+            r.compiled_f64 / r.generated_f64,
+            r.fasteval_ratio,
+            human(r.tree_f64),
+            human(r.parse_text),
+            r.mlp_ratio,
+            r.mlp_ratio_wall,
         );
     }
+}
+
+/// One policy's line of the summary table (times in ns, ratios as factors).
+struct SummaryRow {
+    policy: &'static str,
+    compiled_f64: f64,
+    compiled_f32: f64,
+    generated_f64: f64,
+    fasteval_ratio: f64,
+    tree_f64: f64,
+    parse_text: f64,
+    mlp_ratio: f64,
+    mlp_ratio_wall: f64,
 }
 
 fn human(ns: f64) -> String {

@@ -149,10 +149,15 @@ impl fmt::Display for ErrorKind {
                 f,
                 "unknown variable `{name}` (observations are x0, x1, ...)"
             ),
+            ErrorKind::VariableOutOfRange { index, obs_dim: 0 } => write!(
+                f,
+                "variable x{index} is beyond the observation size 0 (the policy declares no \
+                 observations)"
+            ),
             ErrorKind::VariableOutOfRange { index, obs_dim } => write!(
                 f,
                 "variable x{index} is beyond the observation size {obs_dim} (x0 .. x{})",
-                obs_dim.saturating_sub(1)
+                obs_dim - 1
             ),
             ErrorKind::InvalidNumber { text } => write!(
                 f,

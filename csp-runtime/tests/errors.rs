@@ -287,6 +287,12 @@ fn messages_say_what_was_expected() {
         e.to_string(),
         "line 4, column 16: variable x5 is beyond the observation size 2 (x0 .. x1)"
     );
+    let e = Policy::parse("version: 1\na0 = tanh(x0)\n").unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "line 2, column 11: variable x0 is beyond the observation size 0 (the policy declares \
+         no observations)"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
