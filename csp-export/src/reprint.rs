@@ -11,12 +11,23 @@ use crate::interval::Interval;
 use crate::print::Document;
 use crate::stats;
 use csp_runtime::Policy;
+use csp_runtime::limits::{MAX_JSON_LEN, MAX_TEXT_LEN};
 use std::path::Path;
 
 /// Reads a policy file: JSON when its first non-blank character is `{`, else the text format.
-/// Errors name the file and, from the parsers, the line and column or JSON path.
+/// Errors name the file and, from the parsers, the line and column or JSON path. A file larger
+/// than either format's limit is refused before it is read.
 pub fn load(path: &Path) -> Result<Policy, String> {
     let shown = path.display();
+    let len = std::fs::metadata(path)
+        .map_err(|e| format!("{shown}: {e}"))?
+        .len();
+    let limit = MAX_TEXT_LEN.max(MAX_JSON_LEN);
+    if len > limit as u64 {
+        return Err(format!(
+            "{shown}: {len} bytes, more than any policy file may have ({limit})"
+        ));
+    }
     let bytes = std::fs::read(path).map_err(|e| format!("{shown}: {e}"))?;
     let first = bytes.iter().find(|b| !b.is_ascii_whitespace());
     if first == Some(&b'{') {
@@ -137,6 +148,11 @@ mod tests {
         assert!(e.contains("actions[1]"), "{e}");
         let e = load(&dir.path().join("missing.txt")).unwrap_err();
         assert!(e.contains("missing.txt"), "{e}");
+        let huge = dir.path().join("huge.txt");
+        let file = std::fs::File::create(&huge).unwrap();
+        file.set_len(MAX_JSON_LEN as u64 + 1).unwrap();
+        let e = load(&huge).unwrap_err();
+        assert!(e.contains("more than any policy file may have"), "{e}");
     }
 
     #[test]
