@@ -1,60 +1,26 @@
 //! Nothing panics on any input: random bytes, random token soup, and random edits of valid
-//! policies, in both formats. Every error points inside the input, and everything that parses
-//! is valid, compiles, and prints to a fixed point (`print(parse(s))` is canonical).
+//! policies, in both formats, each held to the contract of `contract/mod.rs` (errors point
+//! inside the input; whatever parses is valid, prints to a fixed point, compiles and evaluates
+//! like the tree).
 //!
 //! This is the fuzz suite of the crate, as property tests so it runs with `cargo test`; raise
-//! `PROPTEST_CASES` for a longer campaign (e.g. `PROPTEST_CASES=100000`).
+//! `PROPTEST_CASES` for a longer campaign (e.g. `PROPTEST_CASES=100000`). The same contract is
+//! fuzzed with coverage guidance by the cargo-fuzz targets of `csp-runtime/fuzz/` (nightly).
 
 mod common;
+mod contract;
 
-use csp_runtime::{ParseError, Policy};
+use csp_runtime::Policy;
 use proptest::prelude::*;
 
-/// Checks the contract of `Policy::parse` on one input.
+/// [`contract::check_text`] as a property-test result.
 fn check_text(text: &str) -> Result<(), TestCaseError> {
-    match Policy::parse(text) {
-        Ok(p) => {
-            prop_assert!(
-                p.validate().is_ok(),
-                "parsed but invalid: {:?}",
-                p.validate()
-            );
-            let printed = p.to_text();
-            let again = Policy::parse(&printed)
-                .map_err(|e| TestCaseError::fail(format!("reprint fails: {e}\n{printed}")))?;
-            prop_assert_eq!(&again, &p);
-            prop_assert_eq!(again.to_text(), printed);
-            prop_assert!(p.compile::<f32>().is_ok());
-            prop_assert!(p.compile::<f64>().is_ok());
-        }
-        Err(ParseError { line, column, .. }) => {
-            let lines: Vec<&str> = text.split('\n').collect();
-            prop_assert!(line >= 1 && line <= lines.len() + 1, "line {line}");
-            if let Some(l) = lines.get(line - 1) {
-                prop_assert!(
-                    column >= 1 && column <= l.chars().count() + 1,
-                    "column {column} of {l:?}"
-                );
-            }
-            let _ = Policy::parse(text).unwrap_err().to_string();
-        }
-    }
-    Ok(())
+    contract::check_text(text).map_err(TestCaseError::fail)
 }
 
+/// [`contract::check_json`] as a property-test result.
 fn check_json(bytes: &[u8]) -> Result<(), TestCaseError> {
-    match Policy::from_json_slice(bytes) {
-        Ok(p) => {
-            let back = Policy::from_json(&p.to_json());
-            prop_assert_eq!(back.as_ref(), Ok(&p));
-            prop_assert!(Policy::parse(&p.to_text()).is_ok());
-            prop_assert!(p.compile::<f64>().is_ok());
-        }
-        Err(e) => {
-            let _ = e.to_string();
-        }
-    }
-    Ok(())
+    contract::check_json(bytes).map_err(TestCaseError::fail)
 }
 
 /// Tokens of the text grammar, and some that are not, to glue into near-policies.
