@@ -33,10 +33,10 @@ pub fn check_text(text: &str) -> Result<(), String> {
             if !(line >= 1 && line <= lines.len() + 1) {
                 return Err(format!("error line {line} of {} lines", lines.len()));
             }
-            if let Some(l) = lines.get(line - 1) {
-                if !(column >= 1 && column <= l.chars().count() + 1) {
-                    return Err(format!("error column {column} of {l:?}"));
-                }
+            if let Some(l) = lines.get(line - 1)
+                && !(column >= 1 && column <= l.chars().count() + 1)
+            {
+                return Err(format!("error column {column} of {l:?}"));
             }
             let _ = Policy::parse(text).unwrap_err().to_string();
             Ok(())
