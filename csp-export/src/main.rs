@@ -325,9 +325,7 @@ fn reprint(
     output: Option<&Path>,
 ) -> Result<(), Failure> {
     let policy = reprint::load(path).map_err(|e| Failure::input(anyhow!(e)))?;
-    let source = path.display().to_string();
-    let doc = reprint::document(&policy, &source);
-    let text = print::render(&doc, format, rust_opts, &reprint::latex_names(&policy));
+    let text = reprint::print(&policy, &path.display().to_string(), format, rust_opts);
     write_out(output, &text)
 }
 

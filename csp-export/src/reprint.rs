@@ -8,7 +8,8 @@
 //! functions where their clamp cannot bind.
 
 use crate::interval::Interval;
-use crate::print::Document;
+use crate::print::rust::RustOptions;
+use crate::print::{Document, Format};
 use crate::stats;
 use csp_runtime::Policy;
 use csp_runtime::limits::{MAX_JSON_LEN, MAX_TEXT_LEN};
@@ -90,6 +91,16 @@ pub fn document<'a>(policy: &'a Policy, source: &str) -> Document<'a> {
         facts,
         domain,
     }
+}
+
+/// `policy`, read from `source`, printed in `format`: what `csp-export --policy` writes.
+pub fn print(policy: &Policy, source: &str, format: Format, rust_opts: RustOptions) -> String {
+    crate::print::render(
+        &document(policy, source),
+        format,
+        rust_opts,
+        &latex_names(policy),
+    )
 }
 
 /// LaTeX names of the observations: the family's, when the policy names a known family of

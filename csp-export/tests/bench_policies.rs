@@ -10,7 +10,7 @@
 //! (the same as `csp-export --policy csp-runtime/benches/policies/NAME.csp -o
 //! csp-runtime/benches/generated/NAME.rs` run from the repository root).
 
-use csp_export::print::{self, Format, rust::RustOptions};
+use csp_export::print::{Format, rust::RustOptions};
 use csp_export::reprint;
 use std::path::Path;
 
@@ -24,12 +24,11 @@ fn the_benchmarks_generated_rust_is_current() {
     for name in NAMES {
         let source = format!("csp-runtime/benches/policies/{name}.csp");
         let policy = reprint::load(&root.join(&source)).unwrap();
-        let doc = reprint::document(&policy, &source);
         let opts = RustOptions {
             f64: true,
             f32: true,
         };
-        let rust = print::render(&doc, Format::Rust, opts, &reprint::latex_names(&policy));
+        let rust = reprint::print(&policy, &source, Format::Rust, opts);
         let target = root.join(format!("csp-runtime/benches/generated/{name}.rs"));
         let current = std::fs::read_to_string(&target).unwrap_or_default();
         if current != rust {

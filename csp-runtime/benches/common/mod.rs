@@ -39,7 +39,7 @@ pub struct Generated {
 }
 
 macro_rules! generated {
-    ($($name:ident: $file:literal),* $(,)?) => {
+    ($($policy:literal => $name:ident: $file:literal),* $(,)?) => {
         $(
             #[allow(dead_code, reason = "the benchmark calls policy_f64 and policy_f32 only")]
             mod $name {
@@ -49,7 +49,7 @@ macro_rules! generated {
         /// The generated Rust of the policy named `name` in [`POLICIES`].
         pub fn generated(name: &str) -> Generated {
             $(
-                if name.starts_with(stringify!($name)) {
+                if name == $policy {
                     return Generated {
                         f64: |obs, out| {
                             let obs = obs.try_into().expect("observation length");
@@ -68,9 +68,9 @@ macro_rules! generated {
 }
 
 generated!(
-    cartpole: "../generated/cartpole.rs",
-    hopper: "../generated/hopper.rs",
-    walker: "../generated/walker.rs",
+    "cartpole_10" => cartpole: "../generated/cartpole.rs",
+    "hopper_60" => hopper: "../generated/hopper.rs",
+    "walker_200" => walker: "../generated/walker.rs",
 );
 
 /// Number of distinct observations each contender cycles through.
