@@ -105,8 +105,9 @@ macro_rules! impl_real {
         }
     };
 }
-// `exp` and `tanh` come from `kernels` (what the evaluation time went into), in `f32` computed
-// in `f32` only; `sin`, `cos` and `log` from `libm`.
+// `exp` and `tanh` come from `kernels` (what the evaluation time went into), and in `f32` also
+// `sin` and `cos` (`libm`'s compute in `f64`, software routines on a Cortex-M4F); the `f32`
+// kernels compute in `f32` only. The rest comes from `libm`.
 impl_real!(
     f64,
     libm::sin,
@@ -117,8 +118,8 @@ impl_real!(
 );
 impl_real!(
     f32,
-    libm::sinf,
-    libm::cosf,
+    crate::kernels::sinf,
+    crate::kernels::cosf,
     crate::kernels::expf,
     libm::logf,
     crate::kernels::tanhf

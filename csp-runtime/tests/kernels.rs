@@ -5,9 +5,14 @@
 //! differently, and on the special values; the `f32` ones against the `f64` ones rounded to
 //! `f32` and against `libm`'s `f32` functions.
 //!
+//! `sinf` and `cosf` against `std`'s `f64` functions over every `f32` they reduce in `f32`
+//! (`|x| < 4096`; every 61st of them in the default run, all with `--ignored`).
+//!
 //! Measured (the tests print it with `--nocapture`): `exp` is within 1 ulp of the correctly
 //! rounded result, like `libm::exp` and glibc's; `tanh` within 2, like `libm::tanh` and glibc's;
-//! `expf` within 1 ulp of the reference and `tanhf` within 2, like libm's `expf` and `tanhf`.
+//! `expf` within 1 ulp of the reference and `tanhf` within 2, like libm's `expf` and `tanhf`;
+//! `sinf` and `cosf` within 0.85 ulp of the exact result (libm's `f32` ones, computing in
+//! `f64`, within 0.5).
 
 use csp_runtime::kernels;
 
@@ -292,4 +297,104 @@ fn f32_special_values_are_those_of_libm() {
     assert_eq!(kernels::tanhf(10.0), 1.0);
     assert_eq!(kernels::expf(f32::NEG_INFINITY), 0.0);
     assert_eq!(kernels::expf(f32::INFINITY), f32::INFINITY);
+}
+
+/// The error of `got` in `f32` ulps of the exact value `exact` (an `f64` reference, whose own
+/// error is some 2^-29 of that ulp).
+fn ulp_error_f32(got: f32, exact: f64) -> f64 {
+    let nearest = (exact as f32).abs();
+    let ulp = f64::from(f32::from_bits(nearest.to_bits() + 1)) - f64::from(nearest);
+    (f64::from(got) - exact).abs() / ulp
+}
+
+/// The worst errors of `sinf` and `cosf` (with their arguments) over the non-negative `f32`
+/// below 4096 whose bit patterns are multiples of `stride`, and checks the symmetries on them.
+fn worst_trig_f32(stride: u32) -> [(f64, f32); 2] {
+    let mut worst = [(0.0, 0.0); 2];
+    let end = 4096.0f32.to_bits();
+    for bits in (0..end).step_by(stride as usize) {
+        let x = f32::from_bits(bits);
+        let (s, c) = (kernels::sinf(x), kernels::cosf(x));
+        for (slot, (got, exact)) in [(s, f64::from(x).sin()), (c, f64::from(x).cos())]
+            .into_iter()
+            .enumerate()
+        {
+            let e = ulp_error_f32(got, exact);
+            if e > worst[slot].0 {
+                worst[slot] = (e, x);
+            }
+        }
+        assert_eq!(kernels::sinf(-x).to_bits(), (-s).to_bits(), "sinf(-{x:e})");
+        assert_eq!(kernels::cosf(-x).to_bits(), c.to_bits(), "cosf(-{x:e})");
+    }
+    worst
+}
+
+fn assert_trig_within(worst: [(f64, f32); 2], bound: f64) {
+    for (name, (e, x)) in ["sinf", "cosf"].into_iter().zip(worst) {
+        eprintln!(
+            "{name}: {e:.3} ulp from the exact result at {x:e} ({:#x})",
+            x.to_bits()
+        );
+        assert!(e <= bound, "{name}({x:e}): {e:.3} ulp");
+    }
+}
+
+#[test]
+fn sinf_and_cosf_are_within_0_85_ulp_below_4096() {
+    assert_trig_within(worst_trig_f32(61), 0.85);
+}
+
+/// Every `f32` of the reduction's range (about 40 s in release).
+#[test]
+#[ignore = "exhaustive: 1.16e9 arguments; run with --ignored"]
+fn sinf_and_cosf_are_within_0_85_ulp_below_4096_exhaustively() {
+    assert_trig_within(worst_trig_f32(1), 0.85);
+}
+
+#[test]
+fn sinf_and_cosf_special_values() {
+    // Outside the reduction range and for NaN and the infinities, they are libm's.
+    for x in [
+        4096.0f32,
+        -4096.0,
+        1e6,
+        -3e7,
+        f32::MAX,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    ] {
+        let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+        assert!(same(kernels::sinf(x), libm::sinf(x)), "sinf({x:e})");
+        assert!(same(kernels::cosf(x), libm::cosf(x)), "cosf({x:e})");
+    }
+    assert!(kernels::sinf(f32::NAN).is_nan() && kernels::cosf(f32::NAN).is_nan());
+    assert!(kernels::sinf(f32::INFINITY).is_nan() && kernels::cosf(f32::INFINITY).is_nan());
+    // Signed zero, the shortcut below 2^-12 and its edge, both sides of π/4 and of 4096.
+    assert_eq!(kernels::sinf(-0.0).to_bits(), (-0.0f32).to_bits());
+    assert_eq!(kernels::sinf(0.0).to_bits(), 0.0f32.to_bits());
+    assert_eq!(kernels::cosf(0.0), 1.0);
+    assert_eq!(kernels::cosf(-0.0), 1.0);
+    let tiny = f32::from_bits(1);
+    assert_eq!(kernels::sinf(tiny), tiny);
+    assert_eq!(kernels::cosf(tiny), 1.0);
+    let pi_4 = core::f32::consts::FRAC_PI_4;
+    let below_limit = f32::from_bits(4096.0f32.to_bits() - 1);
+    for x in [
+        2.441_406_3e-4,
+        f32::from_bits(2.441_406_3e-4f32.to_bits() - 1),
+        pi_4,
+        f32::from_bits(pi_4.to_bits() + 1),
+        core::f32::consts::FRAC_PI_2,
+        core::f32::consts::PI,
+        below_limit,
+    ] {
+        for (name, got, exact) in [
+            ("sinf", kernels::sinf(x), f64::from(x).sin()),
+            ("cosf", kernels::cosf(x), f64::from(x).cos()),
+        ] {
+            let e = ulp_error_f32(got, exact);
+            assert!(e <= 0.85, "{name}({x:e}) = {got:e}: {e:.3} ulp");
+        }
+    }
 }

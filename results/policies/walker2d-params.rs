@@ -113,14 +113,14 @@ pub fn pre_tanh_f32(obs: &[f32; 17]) -> [f32; 6] {
         0.92500174
             + 0.38312268 * z
             - 0.31840354 * pitch_dot
-            + 0.7591121 * libm::sinf(5.076955 + 0.9897992 * z_dot)
-            + 0.9927038 * ((-0.32862893 - 3.5641122 * thigh_r - 2.0066426 * leg_r + 3.014376 * x_dot + 0.73178875 * libm::sinf(-2.9463937 + 3.0669894 * x_dot)) / (1.8777665 - 0.12353179 * pitch_dot)),
-        1.5781214 + 0.8400217 * libm::sinf(-1.619693 - 1.2817208 * x_dot),
+            + 0.7591121 * csp_kernels::sinf(5.076955 + 0.9897992 * z_dot)
+            + 0.9927038 * ((-0.32862893 - 3.5641122 * thigh_r - 2.0066426 * leg_r + 3.014376 * x_dot + 0.73178875 * csp_kernels::sinf(-2.9463937 + 3.0669894 * x_dot)) / (1.8777665 - 0.12353179 * pitch_dot)),
+        1.5781214 + 0.8400217 * csp_kernels::sinf(-1.619693 - 1.2817208 * x_dot),
         1.67495,
         1.7695476
             - 1.1826537 * thigh_r
             - 0.048030343 * thigh_l_dot
-            - 0.6954757 * ((0.77919 + 2.3290713 * leg_r - 0.56602657 * x_dot - 0.6526239 * ((-1.1464806 - 0.1987488 * pitch_dot) * (-1.2470007 - 0.277597 * pitch_dot)) - 1.8662682 * libm::cosf(2.7489934 - 1.1365621 * x_dot)) / (1.2717787 + 0.50967354 * z + 0.29801348 * ((-1.1464806 - 0.1987488 * pitch_dot) * (-1.2470007 - 0.277597 * pitch_dot)))),
+            - 0.6954757 * ((0.77919 + 2.3290713 * leg_r - 0.56602657 * x_dot - 0.6526239 * ((-1.1464806 - 0.1987488 * pitch_dot) * (-1.2470007 - 0.277597 * pitch_dot)) - 1.8662682 * csp_kernels::cosf(2.7489934 - 1.1365621 * x_dot)) / (1.2717787 + 0.50967354 * z + 0.29801348 * ((-1.1464806 - 0.1987488 * pitch_dot) * (-1.2470007 - 0.277597 * pitch_dot)))),
         2.304729
             + 0.530022 * csp_div_f32(-2.5238469 - 0.36973882 * leg_l_dot, 1.1776793 - 2.294365 * leg_r + 0.38154948 * ((0.6564532 - 0.26765466 * thigh_r_dot) * (0.53860337 - 0.27930588 * thigh_r_dot)) + 0.37772518 * csp_exp_f32(-1.018666 + 1.6183958 * x_dot)),
         1.4249386
@@ -317,7 +317,8 @@ mod csp_kernels {
         (s - 1.0) + s * p
     }
 
-    // csp-runtime's `f32` `expf` and `tanhf` (its module `kernels` says how and why).
+    // csp-runtime's `f32` `expf`, `tanhf`, `sinf` and `cosf` (its module `kernels` says how and
+    // why).
 
     /// `1 / ln 2` in `f32`.
     const INV_LN2_F32: f32 = core::f32::consts::LOG2_E;
@@ -408,5 +409,101 @@ mod csp_kernels {
             1.0
         };
         f32::from_bits(t.to_bits() | (x.to_bits() & SIGN_F32))
+    }
+
+    /// `π/2` in four parts, `P1 + P2 + P3 + P4` (the sum is within 2^-68 of `π/2`). The first three
+    /// have 12 significant bits, so `n * P1`, `n * P2` and `n * P3` are exact for `|n| < 2^12`.
+    const PIO2_1_F32: f32 = f32::from_bits(0x3fc9_1000);
+    const PIO2_2_F32: f32 = f32::from_bits(0xb695_7000);
+    const PIO2_3_F32: f32 = f32::from_bits(0xb06f_5000);
+    const PIO2_4_F32: f32 = f32::from_bits(0x298c_234c);
+    /// Below this, `sinf` and `cosf` reduce in `f32` (`|n| < 2^12`); above, and for NaN and the
+    /// infinities, they call `libm`'s, which reduce in `f64` (rare: operator arguments are
+    /// combinations of bounded observations).
+    const TRIG_LIMIT_F32: f32 = 4096.0;
+
+    /// `sin(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::sinf` above): within 0.85 ulp
+    /// of the exact result there (`libm::sinf`, which computes in `f64`, is within 0.5; on a
+    /// Cortex-M4F its `f64` operations are software routines). `x` itself below `2^-12` (signed
+    /// zero kept), else `x = n π/2 + r` and `±sin r` or `±cos r`, both computed and one selected
+    /// without a branch (the quadrant of an operator's argument is unpredictable).
+    #[inline]
+    pub fn sinf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        if a < 2.441_406_3e-4 {
+            return x;
+        }
+        if a < TRIG_LIMIT_F32 {
+            let (r, tail, n) = trig_reduce(x);
+            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+            let v = if n & 1 == 0 { s } else { c };
+            f32::from_bits(v.to_bits() ^ ((n & 2) << 30))
+        } else {
+            sinf_outside_reduction_range(x)
+        }
+    }
+
+    /// `cos(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::cosf` above), within 0.85 ulp
+    /// of the exact result there; as [`sinf`].
+    #[inline]
+    pub fn cosf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        if a < TRIG_LIMIT_F32 {
+            let (r, tail, n) = trig_reduce(x);
+            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+            let v = if n & 1 == 0 { c } else { s };
+            f32::from_bits(v.to_bits() ^ ((n.wrapping_add(1) & 2) << 30))
+        } else {
+            cosf_outside_reduction_range(x)
+        }
+    }
+
+    /// [`sinf`] for `|x| >= 4096`, NaN and the infinities.
+    #[cold]
+    fn sinf_outside_reduction_range(x: f32) -> f32 {
+        libm::sinf(x)
+    }
+
+    /// [`cosf`] for `|x| >= 4096`, NaN and the infinities.
+    #[cold]
+    fn cosf_outside_reduction_range(x: f32) -> f32 {
+        libm::cosf(x)
+    }
+
+    /// `x = n π/2 + r + tail` for `|x| < 4096`: returns `(r, tail, n)` with `|r| <= π/4` (plus
+    /// rounding) and `tail` within about an ulp of `r`. The products with the first three parts of
+    /// `π/2` are exact, `x - n P1` is exact, and the rounding errors of the next two subtractions
+    /// are recovered into `tail` (each difference is exact, or the larger operand comes first),
+    /// so arguments near a multiple of `π/2` keep their relative accuracy.
+    #[inline(always)]
+    fn trig_reduce(x: f32) -> (f32, f32, u32) {
+        let n = (x * core::f32::consts::FRAC_2_PI + ROUND_SHIFT_F32) - ROUND_SHIFT_F32;
+        let r1 = x - n * PIO2_1_F32;
+        let p2 = n * PIO2_2_F32;
+        let r2 = r1 - p2;
+        let p3 = n * PIO2_3_F32;
+        let r3 = r2 - p3;
+        let tail = (((r1 - r2) - p2) + ((r2 - r3) - p3)) - n * PIO2_4_F32;
+        (r3, tail, n as i32 as u32)
+    }
+
+    /// `sin(r + tail)` for `|r| <= π/4`, `tail` below an ulp of `r`: a degree-7 polynomial in `r`
+    /// (Cephes' single-precision coefficients), plus `tail * cos r` to first order.
+    #[inline(always)]
+    fn sin_reduced(r: f32, tail: f32) -> f32 {
+        let z = r * r;
+        let p = -1.666_665_5e-1 + z * (8.332_161e-3 + z * -1.951_529_6e-4);
+        r + (r * z * p + tail * (1.0 - 0.5 * z))
+    }
+
+    /// `cos(r + tail)` for `|r| <= π/4`, `tail` below an ulp of `r`: `1 - r²/2 + r⁴ q(r²)` with
+    /// the rounding error of `1 - r²/2` added back, minus `tail * sin r` to first order.
+    #[inline(always)]
+    fn cos_reduced(r: f32, tail: f32) -> f32 {
+        let z = r * r;
+        let half = 0.5 * z;
+        let w = 1.0 - half;
+        let q = 4.166_664_6e-2 + z * (-1.388_731_6e-3 + z * 2.443_315_7e-5);
+        w + ((((1.0 - w) - half) + z * z * q) - r * tail)
     }
 }

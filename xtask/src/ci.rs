@@ -2,9 +2,12 @@
 //!
 //! One place lists the checks, so a developer runs locally what CI runs: formatting, clippy
 //! with warnings as errors, every crate's tests with the MuJoCo families compiled in, the
-//! documentation, and the proofs that the runtime (and the generated bare-metal controller)
-//! build without `std`. Setup it needs is done here too: the MuJoCo library is fetched first
-//! (`cargo xtask mujoco`), the bare-metal target is added with rustup when it is missing.
+//! documentation, the proofs that the runtime (and the generated bare-metal controller)
+//! build without `std`, and a run of the runtime on an emulated Cortex-M4F
+//! (`csp-runtime/m4f-bench`, whose actions must equal the host's bit for bit). Setup it needs
+//! is done here too: the MuJoCo library is fetched first (`cargo xtask mujoco`), the
+//! bare-metal target is added with rustup when it is missing, and QEMU is installed with
+//! apt-get when it is missing and the user is root.
 
 use anyhow::{Context, Result, bail};
 use std::path::Path;
@@ -66,6 +69,7 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
         )
     })?;
     step("no_std builds", || no_std_builds(root))?;
+    step("Cortex-M4F under QEMU", || cortex_m4f_run(root))?;
     println!(
         "\nall checks passed in {:.1} min",
         started.elapsed().as_secs_f64() / 60.0
@@ -104,6 +108,72 @@ fn no_std_builds(root: &Path) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Runs `csp-runtime/m4f-bench/run.sh`: csp-runtime's evaluators and the generated Rust on
+/// QEMU's Cortex-M4F, which fail unless their actions equal the host's bit for bit (and
+/// print instruction counts). Skipped, with a warning, where the target or QEMU cannot be had.
+fn cortex_m4f_run(root: &Path) -> Result<()> {
+    if !ensure_target(BARE_METAL_TARGET) {
+        println!("warning: no {BARE_METAL_TARGET} target: the Cortex-M4F run is skipped");
+        return Ok(());
+    }
+    if !ensure_qemu() {
+        println!(
+            "warning: qemu-system-arm is not installed and could not be (apt-get, as root): \
+             the Cortex-M4F run is skipped"
+        );
+        return Ok(());
+    }
+    let script = "csp-runtime/m4f-bench/run.sh";
+    println!("$ bash {script}");
+    let status = Command::new("bash")
+        .arg(script)
+        .current_dir(root)
+        .status()
+        .context("could not start bash")?;
+    if !status.success() {
+        bail!("`{script}` exited with {status}");
+    }
+    Ok(())
+}
+
+/// True when `qemu-system-arm` runs, installing Debian's package first if it is missing and
+/// apt-get can be used (root).
+fn ensure_qemu() -> bool {
+    let runs = || {
+        Command::new("qemu-system-arm")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if runs() {
+        return true;
+    }
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    if !root {
+        return false;
+    }
+    let apt = |args: &[&str]| {
+        println!("$ apt-get {}", args.join(" "));
+        Command::new("apt-get")
+            .args(args)
+            .env("DEBIAN_FRONTEND", "noninteractive")
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    let install = [
+        "install",
+        "-y",
+        "-q",
+        "--no-install-recommends",
+        "qemu-system-arm",
+    ];
+    // The package lists of a fresh machine may be missing or stale: update once on failure.
+    (apt(&install) || (apt(&["update", "-q"]) && apt(&install))) && runs()
 }
 
 /// True when `target` is installed, adding it with rustup if needed.

@@ -17,9 +17,12 @@ cargo xtask <command>
 Commands:
   test [--skip-lints]    The whole test suite, exactly what CI (.ci/run) runs: fetch MuJoCo,
                          cargo fmt --check, clippy -D warnings, every crate's tests with all
-                         six families compiled in, rustdoc -D warnings, and the no_std builds
+                         six families compiled in, rustdoc -D warnings, the no_std builds
                          of the runtime and the bare-metal controller (host and
-                         thumbv7em-none-eabihf). --skip-lints leaves out fmt and clippy.
+                         thumbv7em-none-eabihf), and csp-runtime on QEMU's Cortex-M4F
+                         (csp-runtime/m4f-bench/run.sh; its actions must equal the host's;
+                         QEMU is installed with apt-get when missing and run as root).
+                         --skip-lints leaves out fmt and clippy.
   mujoco [--print-dir]   Fetch MuJoCo 3.17.0 (the C library that csp-envs' `mujoco` feature
                          links) from PyPI's pinned `mujoco` wheel with `python3 -m pip`, verify
                          its SHA-256, cache the wheel in ~/.cache/csp (or $CSP_CACHE_DIR) and

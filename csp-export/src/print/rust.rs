@@ -67,8 +67,18 @@ impl Float {
         }
     }
 
-    /// The runtime's function `f` (`exp` or `tanh`) for this type: csp-runtime's own kernel
-    /// (emitted with the module, see [`kernels_module`]), named as libm names them.
+    /// The runtime's `sin` or `cos` for this type: `libm`'s in `f64`, csp-runtime's own kernel
+    /// in `f32` (libm's `f32` ones compute in `f64`), as `csp_runtime::ops::Real` has them.
+    fn sin_cos(self, f: &str) -> String {
+        match self {
+            Float::F64 => self.libm(f),
+            Float::F32 => self.kernel(f),
+        }
+    }
+
+    /// The runtime's function `f` (`exp`, `tanh`, or in `f32` `sin`, `cos`) for this type:
+    /// csp-runtime's own kernel (emitted with the module, see [`kernels_module`]), named as
+    /// libm names them.
     fn kernel(self, f: &str) -> String {
         match self {
             Float::F64 => format!("csp_kernels::{f}"),
@@ -106,8 +116,8 @@ impl Spelling for RustSpelling<'_> {
     fn function(&self, op: Op) -> Option<String> {
         match (op, helper(op)) {
             (_, Some(h)) => Some(format!("{h}_{}", self.float.name())),
-            (Op::Sin, None) => Some(self.float.libm("sin")),
-            (Op::Cos, None) => Some(self.float.libm("cos")),
+            (Op::Sin, None) => Some(self.float.sin_cos("sin")),
+            (Op::Cos, None) => Some(self.float.sin_cos("cos")),
             _ => None,
         }
     }
@@ -215,12 +225,13 @@ pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
     out
 }
 
-/// csp-runtime's `exp` and `tanh` (`csp_runtime::kernels`) for the float types `opts` asks for,
+/// csp-runtime's `exp` and `tanh`, and `sinf`, `cosf` (`csp_runtime::kernels`) for the float
+/// types `opts` asks for,
 /// their source verbatim in a module: the emitted functions then compute the runtime's bits,
 /// with `libm` and `core` only.
 fn kernels_module(out: &mut String, opts: RustOptions) {
     let _ = writeln!(out);
-    // `expf` is unused where no formula calls `exp` or `cond` (`tanhf` does not need it).
+    // `expf`, `sinf` and `cosf` are unused where no formula calls them (`tanhf` needs none).
     let _ = writeln!(out, "#[allow(dead_code)]");
     let _ = writeln!(out, "mod csp_kernels {{");
     let sources = [

@@ -160,55 +160,55 @@ pub fn pre_tanh_f32(obs: &[f32; 17]) -> [f32; 6] {
         0.06
             + 1.1 * thigh_r
             - 0.42 * vthigh_r
-            + 0.77 * libm::sinf(-0.04 + 0.58 * leg_r + 0.21 * vleg_r)
+            + 0.77 * csp_kernels::sinf(-0.04 + 0.58 * leg_r + 0.21 * vleg_r)
             + 0.3 * csp_mul_f32(angle - 0.2 * vangle, 0.15 + 0.7 * vx)
             - 0.13 * csp_exp_f32(-0.9 + 0.25 * foot_r)
-            + 0.22 * libm::cosf(0.5 * vfoot_r + 0.3 * csp_mul_f32(thigh_r, vthigh_r))
-            + 0.07 * libm::sinf(0.3 * vx - 0.2 * vz + 0.1 * vangle)
+            + 0.22 * csp_kernels::cosf(0.5 * vfoot_r + 0.3 * csp_mul_f32(thigh_r, vthigh_r))
+            + 0.07 * csp_kernels::sinf(0.3 * vx - 0.2 * vz + 0.1 * vangle)
             - 0.04 * vx * vthigh_r,
         -0.21
             - 0.69 * leg_r
-            + 0.5 * libm::cosf(1.05 * vleg_r - 0.27 * thigh_r)
+            + 0.5 * csp_kernels::cosf(1.05 * vleg_r - 0.27 * thigh_r)
             + 0.21 * csp_log_f32(1.2 + 0.45 * z)
             + 0.33 * csp_div_f32(0.35 + vthigh_r, 1.4 + 0.18 * angle)
             + 0.15 * vleg_r * vfoot_r
-            - 0.18 * libm::sinf(0.8 * csp_exp_f32(-0.4 + 0.2 * vz))
-            - 0.06 * libm::cosf(0.25 * vz + 0.15 * vangle - 0.3 * vleg_r)
+            - 0.18 * csp_kernels::sinf(0.8 * csp_exp_f32(-0.4 + 0.2 * vz))
+            - 0.06 * csp_kernels::cosf(0.25 * vz + 0.15 * vangle - 0.3 * vleg_r)
             + 0.05 * vz * vleg_r,
         0.63 * csp_cond_f32(-0.45 + 1.8 * foot_r, 0.12 + 0.38 * vfoot_r, -0.28 * leg_r)
-            + 0.4 * libm::sinf(0.85 * vfoot_r)
+            + 0.4 * csp_kernels::sinf(0.85 * vfoot_r)
             - 0.27 * (foot_r / (1.0 + 0.45 * z * z))
             + 0.17 * csp_exp_f32(-0.55 * csp_mul_f32(vx, vz))
             + 0.05 * angle
             + 0.12 * (vangle)
-            + 0.08 * libm::sinf(0.35 * vx + 0.12 * vfoot_r - 0.2 * foot_r)
+            + 0.08 * csp_kernels::sinf(0.35 * vx + 0.12 * vfoot_r - 0.2 * foot_r)
             - 0.03 * vangle * vfoot_r,
         -0.05
             + 1.05 * thigh_l
             - 0.39 * vthigh_l
-            + 0.74 * libm::sinf(-0.06 + 0.55 * leg_l + 0.23 * vleg_l)
+            + 0.74 * csp_kernels::sinf(-0.06 + 0.55 * leg_l + 0.23 * vleg_l)
             + 0.28 * csp_mul_f32(angle + 0.18 * vangle, -0.12 + 0.66 * vx)
             - 0.11 * csp_exp_f32(-1.0 + 0.27 * foot_l)
-            + 0.2 * libm::cosf(0.48 * vfoot_l - 0.31 * csp_mul_f32(thigh_l, vthigh_l))
-            + 0.07 * libm::sinf(0.3 * vx - 0.2 * vz + 0.1 * vthigh_l)
+            + 0.2 * csp_kernels::cosf(0.48 * vfoot_l - 0.31 * csp_mul_f32(thigh_l, vthigh_l))
+            + 0.07 * csp_kernels::sinf(0.3 * vx - 0.2 * vz + 0.1 * vthigh_l)
             - 0.04 * vx * vthigh_l,
         0.19
             - 0.72 * leg_l
-            + 0.47 * libm::cosf(vleg_l + 0.29 * thigh_l)
+            + 0.47 * csp_kernels::cosf(vleg_l + 0.29 * thigh_l)
             + 0.19 * csp_log_f32(1.1 + 0.52 * z)
             + 0.3 * csp_div_f32(-0.32 + vthigh_l, 1.6 + 0.21 * angle)
             + 0.16 * vleg_l * vfoot_l
-            + 0.14 * libm::sinf(0.7 * csp_exp_f32(0.3 - 0.25 * vz))
-            - 0.06 * libm::cosf(0.25 * vz + 0.15 * vangle - 0.3 * vleg_l)
+            + 0.14 * csp_kernels::sinf(0.7 * csp_exp_f32(0.3 - 0.25 * vz))
+            - 0.06 * csp_kernels::cosf(0.25 * vz + 0.15 * vangle - 0.3 * vleg_l)
             + 0.05 * vz * vleg_l,
         0.61 * csp_cond_f32(0.4 - 1.7 * foot_l, -0.1 + 0.36 * vfoot_l, 0.3 * leg_l)
-            + 0.43 * libm::sinf(0.82 * vfoot_l)
+            + 0.43 * csp_kernels::sinf(0.82 * vfoot_l)
             + 0.26 * (foot_l / (0.9 + 0.5 * z * z))
             - 0.16 * csp_exp_f32(0.5 * csp_mul_f32(vx, vz))
             - 0.04 * angle
             + 0.09 * csp_log_f32(0.5 + 0.3 * vz * vz)
-            + 0.11 * csp_div_f32(libm::cosf(vangle), 0.2 + 0.4 * z)
-            + 0.08 * libm::sinf(0.35 * vx + 0.12 * vfoot_l - 0.2 * foot_l)
+            + 0.11 * csp_div_f32(csp_kernels::cosf(vangle), 0.2 + 0.4 * z)
+            + 0.08 * csp_kernels::sinf(0.35 * vx + 0.12 * vfoot_l - 0.2 * foot_l)
             - 0.03 * vangle * vfoot_l,
     ]
 }
@@ -437,7 +437,8 @@ mod csp_kernels {
         (s - 1.0) + s * p
     }
 
-    // csp-runtime's `f32` `expf` and `tanhf` (its module `kernels` says how and why).
+    // csp-runtime's `f32` `expf`, `tanhf`, `sinf` and `cosf` (its module `kernels` says how and
+    // why).
 
     /// `1 / ln 2` in `f32`.
     const INV_LN2_F32: f32 = core::f32::consts::LOG2_E;
@@ -528,5 +529,101 @@ mod csp_kernels {
             1.0
         };
         f32::from_bits(t.to_bits() | (x.to_bits() & SIGN_F32))
+    }
+
+    /// `π/2` in four parts, `P1 + P2 + P3 + P4` (the sum is within 2^-68 of `π/2`). The first three
+    /// have 12 significant bits, so `n * P1`, `n * P2` and `n * P3` are exact for `|n| < 2^12`.
+    const PIO2_1_F32: f32 = f32::from_bits(0x3fc9_1000);
+    const PIO2_2_F32: f32 = f32::from_bits(0xb695_7000);
+    const PIO2_3_F32: f32 = f32::from_bits(0xb06f_5000);
+    const PIO2_4_F32: f32 = f32::from_bits(0x298c_234c);
+    /// Below this, `sinf` and `cosf` reduce in `f32` (`|n| < 2^12`); above, and for NaN and the
+    /// infinities, they call `libm`'s, which reduce in `f64` (rare: operator arguments are
+    /// combinations of bounded observations).
+    const TRIG_LIMIT_F32: f32 = 4096.0;
+
+    /// `sin(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::sinf` above): within 0.85 ulp
+    /// of the exact result there (`libm::sinf`, which computes in `f64`, is within 0.5; on a
+    /// Cortex-M4F its `f64` operations are software routines). `x` itself below `2^-12` (signed
+    /// zero kept), else `x = n π/2 + r` and `±sin r` or `±cos r`, both computed and one selected
+    /// without a branch (the quadrant of an operator's argument is unpredictable).
+    #[inline]
+    pub fn sinf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        if a < 2.441_406_3e-4 {
+            return x;
+        }
+        if a < TRIG_LIMIT_F32 {
+            let (r, tail, n) = trig_reduce(x);
+            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+            let v = if n & 1 == 0 { s } else { c };
+            f32::from_bits(v.to_bits() ^ ((n & 2) << 30))
+        } else {
+            sinf_outside_reduction_range(x)
+        }
+    }
+
+    /// `cos(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::cosf` above), within 0.85 ulp
+    /// of the exact result there; as [`sinf`].
+    #[inline]
+    pub fn cosf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        if a < TRIG_LIMIT_F32 {
+            let (r, tail, n) = trig_reduce(x);
+            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+            let v = if n & 1 == 0 { c } else { s };
+            f32::from_bits(v.to_bits() ^ ((n.wrapping_add(1) & 2) << 30))
+        } else {
+            cosf_outside_reduction_range(x)
+        }
+    }
+
+    /// [`sinf`] for `|x| >= 4096`, NaN and the infinities.
+    #[cold]
+    fn sinf_outside_reduction_range(x: f32) -> f32 {
+        libm::sinf(x)
+    }
+
+    /// [`cosf`] for `|x| >= 4096`, NaN and the infinities.
+    #[cold]
+    fn cosf_outside_reduction_range(x: f32) -> f32 {
+        libm::cosf(x)
+    }
+
+    /// `x = n π/2 + r + tail` for `|x| < 4096`: returns `(r, tail, n)` with `|r| <= π/4` (plus
+    /// rounding) and `tail` within about an ulp of `r`. The products with the first three parts of
+    /// `π/2` are exact, `x - n P1` is exact, and the rounding errors of the next two subtractions
+    /// are recovered into `tail` (each difference is exact, or the larger operand comes first),
+    /// so arguments near a multiple of `π/2` keep their relative accuracy.
+    #[inline(always)]
+    fn trig_reduce(x: f32) -> (f32, f32, u32) {
+        let n = (x * core::f32::consts::FRAC_2_PI + ROUND_SHIFT_F32) - ROUND_SHIFT_F32;
+        let r1 = x - n * PIO2_1_F32;
+        let p2 = n * PIO2_2_F32;
+        let r2 = r1 - p2;
+        let p3 = n * PIO2_3_F32;
+        let r3 = r2 - p3;
+        let tail = (((r1 - r2) - p2) + ((r2 - r3) - p3)) - n * PIO2_4_F32;
+        (r3, tail, n as i32 as u32)
+    }
+
+    /// `sin(r + tail)` for `|r| <= π/4`, `tail` below an ulp of `r`: a degree-7 polynomial in `r`
+    /// (Cephes' single-precision coefficients), plus `tail * cos r` to first order.
+    #[inline(always)]
+    fn sin_reduced(r: f32, tail: f32) -> f32 {
+        let z = r * r;
+        let p = -1.666_665_5e-1 + z * (8.332_161e-3 + z * -1.951_529_6e-4);
+        r + (r * z * p + tail * (1.0 - 0.5 * z))
+    }
+
+    /// `cos(r + tail)` for `|r| <= π/4`, `tail` below an ulp of `r`: `1 - r²/2 + r⁴ q(r²)` with
+    /// the rounding error of `1 - r²/2` added back, minus `tail * sin r` to first order.
+    #[inline(always)]
+    fn cos_reduced(r: f32, tail: f32) -> f32 {
+        let z = r * r;
+        let half = 0.5 * z;
+        let w = 1.0 - half;
+        let q = 4.166_664_6e-2 + z * (-1.388_731_6e-3 + z * 2.443_315_7e-5);
+        w + ((((1.0 - w) - half) + z * z * q) - r * tail)
     }
 }

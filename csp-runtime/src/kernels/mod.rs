@@ -1,4 +1,5 @@
-//! The exponential and hyperbolic tangent of the operator set, in `f64` and `f32`.
+//! The exponential and hyperbolic tangent of the operator set, in `f64` and `f32`, and its sine
+//! and cosine in `f32`.
 //!
 //! Every action goes through `tanh`, and the `exp` and `cond` (a sigmoid) operators call `exp`.
 //! `libm`'s versions (ports of musl's) are accurate but slow, with divisions and branches: in
@@ -18,18 +19,34 @@
 //! The `f32` ones compute in `f32` only (a Cortex-M4F has no `f64` unit), without the table:
 //! `e^r - 1` to degree 7 on `|r| <= ln2/2`, and `tanh` as `m / (m + 2)` on its whole range.
 //!
+//! `sinf` and `cosf` are here for the same reason: `libm`'s compute in `f64` (the reduction
+//! and the polynomials), which a Cortex-M4F runs as software routines. Under QEMU's
+//! Cortex-M4F (`m4f-bench/`) `libm::sinf` executes about 1255 instructions per call, ours
+//! about 60. They reduce `x = n π/2 + r` in `f32` with `π/2` in four parts and the rounding
+//! errors carried in a tail, evaluate both the sine and the cosine polynomial (degree 7 and
+//! 8) and let the quadrant pick one without a branch: an operator's argument falls in an
+//! unpredictable quadrant, and on x86 the mispredicted branch cost more than the second
+//! polynomial. Within 0.85 ulp of the exact result for every `|x| < 4096` (tested
+//! exhaustively), where libm's are within 0.5; at 4096 and beyond they call libm's. On x86,
+//! alone in a loop, they take about 15.5 ns from argument to result against libm's 9-11 ns
+//! (7-9 ns against 6 ns of throughput), where libm's reduce in one `f64` step; inside a
+//! policy's evaluation the difference mostly disappears among the other work (the ratios
+//! bench).
+//!
 //! The two files `double.rs` and `single.rs` are also emitted verbatim into the Rust source
 //! csp-export writes (inside a module `csp_kernels`, the files its functions use), so a
 //! generated controller computes the runtime's actions bit for bit. Keep them self-contained:
-//! `core` only, no `use`, no links outside the file, no inner doc comments, no tests.
+//! `core` and `libm` only, no `use`, no links outside the file, no inner doc comments, no
+//! tests.
 
 mod double;
 mod single;
 
 pub use double::{exp, tanh};
-pub use single::{expf, tanhf};
+pub use single::{cosf, expf, sinf, tanhf};
 
 /// The source of the `f64` kernels ([`exp`], [`tanh`]), for csp-export's Rust printer.
 pub const F64_SOURCE: &str = include_str!("double.rs");
-/// The source of the `f32` kernels ([`expf`], [`tanhf`]), for csp-export's Rust printer.
+/// The source of the `f32` kernels ([`expf`], [`tanhf`], [`sinf`], [`cosf`]), for csp-export's
+/// Rust printer.
 pub const F32_SOURCE: &str = include_str!("single.rs");

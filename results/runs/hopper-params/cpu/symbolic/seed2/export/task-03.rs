@@ -98,18 +98,18 @@ pub fn pre_tanh_f32(obs: &[f32; 11]) -> [f32; 3] {
             - 0.69201195 * pitch_dot
             + 0.26027286 * leg_dot
             + 0.0428522 * foot_dot
-            - 1.2872977 * libm::sinf(0.71825486 + 2.1369576 * leg)
-            - 1.3282443 * libm::sinf(-0.14574176 + 0.651063 * thigh + 0.55737966 * x_dot - 0.68620133 * z_dot)
-            - 0.18788846 * libm::sinf(-0.45221743 + 1.6359932 * x_dot),
+            - 1.2872977 * csp_kernels::sinf(0.71825486 + 2.1369576 * leg)
+            - 1.3282443 * csp_kernels::sinf(-0.14574176 + 0.651063 * thigh + 0.55737966 * x_dot - 0.68620133 * z_dot)
+            - 0.18788846 * csp_kernels::sinf(-0.45221743 + 1.6359932 * x_dot),
         1.4698068
             - 0.033413224 * z
             - 11.076293 * pitch
             - 1.0603524 * ((-0.37555233 + 1.133702 * z) * (-0.1582348 + 0.8448951 * x_dot))
-            + 2.8113685 * libm::sinf(-0.91767764 - 2.5802464 * leg)
-            + 2.0621204 * libm::cosf(-1.268432 - 0.5457918 * pitch_dot + 0.2974035 * thigh_dot),
+            + 2.8113685 * csp_kernels::sinf(-0.91767764 - 2.5802464 * leg)
+            + 2.0621204 * csp_kernels::cosf(-1.268432 - 0.5457918 * pitch_dot + 0.2974035 * thigh_dot),
         1.3154105
             - 1.509477 * x_dot
-            + 1.1108142 * libm::cosf(0.4089291 - 2.0642874 * x_dot),
+            + 1.1108142 * csp_kernels::cosf(0.4089291 - 2.0642874 * x_dot),
     ]
 }
 
@@ -251,7 +251,8 @@ mod csp_kernels {
         (s - 1.0) + s * p
     }
 
-    // csp-runtime's `f32` `expf` and `tanhf` (its module `kernels` says how and why).
+    // csp-runtime's `f32` `expf`, `tanhf`, `sinf` and `cosf` (its module `kernels` says how and
+    // why).
 
     /// `1 / ln 2` in `f32`.
     const INV_LN2_F32: f32 = core::f32::consts::LOG2_E;
@@ -342,5 +343,101 @@ mod csp_kernels {
             1.0
         };
         f32::from_bits(t.to_bits() | (x.to_bits() & SIGN_F32))
+    }
+
+    /// `π/2` in four parts, `P1 + P2 + P3 + P4` (the sum is within 2^-68 of `π/2`). The first three
+    /// have 12 significant bits, so `n * P1`, `n * P2` and `n * P3` are exact for `|n| < 2^12`.
+    const PIO2_1_F32: f32 = f32::from_bits(0x3fc9_1000);
+    const PIO2_2_F32: f32 = f32::from_bits(0xb695_7000);
+    const PIO2_3_F32: f32 = f32::from_bits(0xb06f_5000);
+    const PIO2_4_F32: f32 = f32::from_bits(0x298c_234c);
+    /// Below this, `sinf` and `cosf` reduce in `f32` (`|n| < 2^12`); above, and for NaN and the
+    /// infinities, they call `libm`'s, which reduce in `f64` (rare: operator arguments are
+    /// combinations of bounded observations).
+    const TRIG_LIMIT_F32: f32 = 4096.0;
+
+    /// `sin(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::sinf` above): within 0.85 ulp
+    /// of the exact result there (`libm::sinf`, which computes in `f64`, is within 0.5; on a
+    /// Cortex-M4F its `f64` operations are software routines). `x` itself below `2^-12` (signed
+    /// zero kept), else `x = n π/2 + r` and `±sin r` or `±cos r`, both computed and one selected
+    /// without a branch (the quadrant of an operator's argument is unpredictable).
+    #[inline]
+    pub fn sinf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        if a < 2.441_406_3e-4 {
+            return x;
+        }
+        if a < TRIG_LIMIT_F32 {
+            let (r, tail, n) = trig_reduce(x);
+            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+            let v = if n & 1 == 0 { s } else { c };
+            f32::from_bits(v.to_bits() ^ ((n & 2) << 30))
+        } else {
+            sinf_outside_reduction_range(x)
+        }
+    }
+
+    /// `cos(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::cosf` above), within 0.85 ulp
+    /// of the exact result there; as [`sinf`].
+    #[inline]
+    pub fn cosf(x: f32) -> f32 {
+        let a = f32::from_bits(x.to_bits() & !SIGN_F32);
+        if a < TRIG_LIMIT_F32 {
+            let (r, tail, n) = trig_reduce(x);
+            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+            let v = if n & 1 == 0 { c } else { s };
+            f32::from_bits(v.to_bits() ^ ((n.wrapping_add(1) & 2) << 30))
+        } else {
+            cosf_outside_reduction_range(x)
+        }
+    }
+
+    /// [`sinf`] for `|x| >= 4096`, NaN and the infinities.
+    #[cold]
+    fn sinf_outside_reduction_range(x: f32) -> f32 {
+        libm::sinf(x)
+    }
+
+    /// [`cosf`] for `|x| >= 4096`, NaN and the infinities.
+    #[cold]
+    fn cosf_outside_reduction_range(x: f32) -> f32 {
+        libm::cosf(x)
+    }
+
+    /// `x = n π/2 + r + tail` for `|x| < 4096`: returns `(r, tail, n)` with `|r| <= π/4` (plus
+    /// rounding) and `tail` within about an ulp of `r`. The products with the first three parts of
+    /// `π/2` are exact, `x - n P1` is exact, and the rounding errors of the next two subtractions
+    /// are recovered into `tail` (each difference is exact, or the larger operand comes first),
+    /// so arguments near a multiple of `π/2` keep their relative accuracy.
+    #[inline(always)]
+    fn trig_reduce(x: f32) -> (f32, f32, u32) {
+        let n = (x * core::f32::consts::FRAC_2_PI + ROUND_SHIFT_F32) - ROUND_SHIFT_F32;
+        let r1 = x - n * PIO2_1_F32;
+        let p2 = n * PIO2_2_F32;
+        let r2 = r1 - p2;
+        let p3 = n * PIO2_3_F32;
+        let r3 = r2 - p3;
+        let tail = (((r1 - r2) - p2) + ((r2 - r3) - p3)) - n * PIO2_4_F32;
+        (r3, tail, n as i32 as u32)
+    }
+
+    /// `sin(r + tail)` for `|r| <= π/4`, `tail` below an ulp of `r`: a degree-7 polynomial in `r`
+    /// (Cephes' single-precision coefficients), plus `tail * cos r` to first order.
+    #[inline(always)]
+    fn sin_reduced(r: f32, tail: f32) -> f32 {
+        let z = r * r;
+        let p = -1.666_665_5e-1 + z * (8.332_161e-3 + z * -1.951_529_6e-4);
+        r + (r * z * p + tail * (1.0 - 0.5 * z))
+    }
+
+    /// `cos(r + tail)` for `|r| <= π/4`, `tail` below an ulp of `r`: `1 - r²/2 + r⁴ q(r²)` with
+    /// the rounding error of `1 - r²/2` added back, minus `tail * sin r` to first order.
+    #[inline(always)]
+    fn cos_reduced(r: f32, tail: f32) -> f32 {
+        let z = r * r;
+        let half = 0.5 * z;
+        let w = 1.0 - half;
+        let q = 4.166_664_6e-2 + z * (-1.388_731_6e-3 + z * 2.443_315_7e-5);
+        w + ((((1.0 - w) - half) + z * z * q) - r * tail)
     }
 }
