@@ -6,7 +6,8 @@
 //!
 //! - for each benchmark policy of csp-runtime, parsing the text, `Program<f32>::act`,
 //!   `Program<f64>::act` (`f64` is software floating point on the M4F) and the Rust
-//!   csp-export generated for it ([`policies`]);
+//!   csp-export generated for it ([`policies`]), whose actions must equal each other and the
+//!   build machine's bit for bit;
 //! - single float functions: libm's and csp-runtime's own kernels ([`functions`]);
 //!
 //! and prints one line per measurement over semihosting ([`semihosting`]), then exits QEMU.
