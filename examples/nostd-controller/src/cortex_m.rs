@@ -18,16 +18,9 @@ pub static OUTCOME_RETURN_BITS: AtomicU32 = AtomicU32::new(0);
 #[unsafe(no_mangle)]
 pub static OUTCOME_FAULTS: AtomicU32 = AtomicU32::new(0);
 
-unsafe extern "C" {
-    static mut __sbss: u32;
-    static mut __ebss: u32;
-    static mut __sdata: u32;
-    static mut __edata: u32;
-    static __sidata: u32;
-}
-
-/// Coprocessor access control register: CP10 and CP11 are the FPU.
-const CPACR: *mut u32 = 0xE000_ED88 as *mut u32;
+/// Zeroing `.bss`, copying `.data`, the FPU on: shared with the other Cortex-M4F image.
+#[path = "../../../build-support/cortex_m_start.rs"]
+mod start;
 
 /// The reset vector (entry 1 of the table; entry 0 is the initial stack pointer from `link.x`).
 #[unsafe(link_section = ".vector_table.reset_vector")]
@@ -61,25 +54,8 @@ pub static EXCEPTIONS: [Option<unsafe extern "C" fn() -> !>; 14] = [
 /// Only the hardware calls this, once, at reset (the vector table names it).
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn reset() -> ! {
-    // SAFETY: the linker script defines these symbols as word-aligned bounds of `.bss` and
-    // `.data` in RAM and of `.data`'s load image in flash; nothing has used RAM yet, and only
-    // raw pointers (no references) to the regions are formed.
-    unsafe {
-        let mut p = &raw mut __sbss;
-        while p < &raw mut __ebss {
-            p.write_volatile(0);
-            p = p.add(1);
-        }
-        let (mut dst, mut src) = (&raw mut __sdata, &raw const __sidata);
-        while dst < &raw mut __edata {
-            dst.write_volatile(src.read());
-            dst = dst.add(1);
-            src = src.add(1);
-        }
-        // Full access to CP10 and CP11, then wait for it to take effect.
-        CPACR.write_volatile(CPACR.read_volatile() | (0b1111 << 20));
-        core::arch::asm!("dsb", "isb", options(nomem, nostack, preserves_flags));
-    }
+    // SAFETY: the hardware runs this once, at reset, before anything else (our contract).
+    unsafe { start::prepare_ram_and_fpu() };
     firmware()
 }
 
