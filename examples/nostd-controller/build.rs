@@ -50,7 +50,7 @@ fn task_value(json: &str, name: &str, file: &str) -> f32 {
     let rest = &json[start..];
     let end = rest.find('}').unwrap_or(rest.len());
     let text = rest[..end].trim();
-    text.parse::<f64>()
-        .unwrap_or_else(|e| panic!("{file}: task parameter `{name}`: `{text}` is not a number: {e}"))
-        as f32
+    text.parse::<f64>().unwrap_or_else(|e| {
+        panic!("{file}: task parameter `{name}`: `{text}` is not a number: {e}")
+    }) as f32
 }
