@@ -26,6 +26,9 @@ const NO_STD_CRATES: &[&str] = &[
     "examples/nostd-controller/Cargo.toml",
 ];
 
+/// The Cortex-M4F image run under QEMU (a crate outside the workspace, like the above).
+const M4F_BENCH_MANIFEST: &str = "csp-runtime/m4f-bench/Cargo.toml";
+
 /// Options of `cargo xtask test`.
 #[derive(Debug, Default)]
 pub struct Options {
@@ -40,7 +43,12 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
     })?;
     if !opts.skip_lints {
         step("cargo fmt --check", || {
-            cargo(root, &["fmt", "--all", "--", "--check"])
+            cargo(root, &["fmt", "--all", "--", "--check"])?;
+            // The crates outside the workspace (`--all` does not reach them).
+            for manifest in NO_STD_CRATES.iter().chain([&M4F_BENCH_MANIFEST]) {
+                cargo(root, &["fmt", "--manifest-path", manifest, "--", "--check"])?;
+            }
+            Ok(())
         })?;
         step("cargo clippy", || {
             cargo(
