@@ -146,6 +146,27 @@ fn bench<const N: usize, const A: usize>(
     });
     println!("{name} Program<f32>::act: {act32:.1} instructions per call");
 
+    // All observations in one call, row after row: the batch path (blocks of `LANES` states).
+    let rows32: Vec<f32> = obs32.iter().flatten().copied().collect();
+    let mut batch_out = alloc::vec![0.0f32; N_OBS * A];
+    let batch32 = meter.per_call(&[()], ACT_CALLS / N_OBS as u32, |_| {
+        program32.act_batch(black_box(&rows32), &mut batch_out);
+        black_box(&mut batch_out);
+    }) / N_OBS as f64;
+    println!("{name} Program<f32>::act_batch of {N_OBS}: {batch32:.1} instructions per state");
+    let per_state32: Vec<u32> = obs32
+        .iter()
+        .flat_map(|o| {
+            let mut a = [0.0f32; A];
+            program32.act(o, &mut a);
+            a
+        })
+        .map(f32::to_bits)
+        .collect();
+    if batch_out.iter().map(|v| v.to_bits()).ne(per_state32) {
+        fail(format_args!("{name}: act_batch differs from act"));
+    }
+
     let mut action64 = [0.0f64; A];
     let act64 = meter.per_call(&obs64, ACT_CALLS, |o| {
         program64.act(black_box(o), &mut action64);
