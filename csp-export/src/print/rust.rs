@@ -226,9 +226,8 @@ pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
 }
 
 /// csp-runtime's `exp` and `tanh`, and `sinf`, `cosf` (`csp_runtime::kernels`) for the float
-/// types `opts` asks for,
-/// their source verbatim in a module: the emitted functions then compute the runtime's bits,
-/// with `libm` and `core` only.
+/// types `opts` asks for, their source verbatim in a module: the emitted functions then
+/// compute the runtime's bits, with `libm` and `core` only.
 fn kernels_module(out: &mut String, opts: RustOptions) {
     let _ = writeln!(out);
     // `expf`, `sinf` and `cosf` are unused where no formula calls them (`tanhf` needs none).
