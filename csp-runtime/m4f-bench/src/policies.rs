@@ -154,18 +154,6 @@ fn bench<const N: usize, const A: usize>(
         black_box(&mut batch_out);
     }) / N_OBS as f64;
     println!("{name} Program<f32>::act_batch of {N_OBS}: {batch32:.1} instructions per state");
-    let per_state32: Vec<u32> = obs32
-        .iter()
-        .flat_map(|o| {
-            let mut a = [0.0f32; A];
-            program32.act(o, &mut a);
-            a
-        })
-        .map(f32::to_bits)
-        .collect();
-    if batch_out.iter().map(|v| v.to_bits()).ne(per_state32) {
-        fail(format_args!("{name}: act_batch differs from act"));
-    }
 
     let mut action64 = [0.0f64; A];
     let act64 = meter.per_call(&obs64, ACT_CALLS, |o| {
@@ -217,6 +205,13 @@ fn bench<const N: usize, const A: usize>(
         (
             "generated policy_f64 = Program<f64>",
             bits64(&generated64_actions) == bits64(&program64_actions),
+        ),
+        (
+            "Program<f32>::act_batch = act",
+            batch_out
+                .iter()
+                .map(|v| v.to_bits())
+                .eq(bits32(&program32_actions)),
         ),
         ("Program<f32> = host", bits32(&program32_actions) == *host32),
         ("Program<f64> = host", bits64(&program64_actions) == *host64),
