@@ -63,11 +63,34 @@ pub trait Real:
     fn ln(self) -> Self;
     fn tanh(self) -> Self;
     fn is_finite(self) -> bool;
+    /// [`Real::exp`] of every lane of a batch block. The default goes lane by lane; `f32`
+    /// overrides it (and the three below) with [`crate::kernels::lanes`], which compiles to
+    /// SIMD and returns the same bits.
+    #[inline(always)]
+    fn exp_lanes<const N: usize>(x: [Self; N]) -> [Self; N] {
+        core::array::from_fn(|l| x[l].exp())
+    }
+    /// [`Real::tanh`] of every lane.
+    #[inline(always)]
+    fn tanh_lanes<const N: usize>(x: [Self; N]) -> [Self; N] {
+        core::array::from_fn(|l| x[l].tanh())
+    }
+    /// [`Real::sin`] of every lane.
+    #[inline(always)]
+    fn sin_lanes<const N: usize>(x: [Self; N]) -> [Self; N] {
+        core::array::from_fn(|l| x[l].sin())
+    }
+    /// [`Real::cos`] of every lane.
+    #[inline(always)]
+    fn cos_lanes<const N: usize>(x: [Self; N]) -> [Self; N] {
+        core::array::from_fn(|l| x[l].cos())
+    }
 }
 
 macro_rules! impl_real {
-    ($t:ty, $sin:path, $cos:path, $exp:path, $ln:path, $tanh:path) => {
+    ($t:ty, $sin:path, $cos:path, $exp:path, $ln:path, $tanh:path $(, $lanes:item)*) => {
         impl Real for $t {
+            $($lanes)*
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             #[inline(always)]
@@ -122,7 +145,23 @@ impl_real!(
     crate::kernels::cosf,
     crate::kernels::expf,
     libm::logf,
-    crate::kernels::tanhf
+    crate::kernels::tanhf,
+    #[inline(always)]
+    fn exp_lanes<const N: usize>(x: [f32; N]) -> [f32; N] {
+        crate::kernels::lanes::expf(x)
+    },
+    #[inline(always)]
+    fn tanh_lanes<const N: usize>(x: [f32; N]) -> [f32; N] {
+        crate::kernels::lanes::tanhf(x)
+    },
+    #[inline(always)]
+    fn sin_lanes<const N: usize>(x: [f32; N]) -> [f32; N] {
+        crate::kernels::lanes::sinf(x)
+    },
+    #[inline(always)]
+    fn cos_lanes<const N: usize>(x: [f32; N]) -> [f32; N] {
+        crate::kernels::lanes::cosf(x)
+    }
 );
 
 /// `x` limited to `[lo, hi]`; NaN stays NaN.
@@ -170,14 +209,39 @@ pub fn log<T: Real>(x: T) -> T {
 /// The logistic function `1 / (1 + e^-x)`.
 #[inline(always)]
 pub fn sigmoid<T: Real>(x: T) -> T {
-    T::ONE / (T::ONE + (-x).exp())
+    sigmoid_from_exp((-x).exp())
+}
+
+/// `1 / (1 + e)`: the [`sigmoid`] of `x` once `e = e^-x` is known.
+#[inline(always)]
+fn sigmoid_from_exp<T: Real>(e: T) -> T {
+    T::ONE / (T::ONE + e)
 }
 
 /// The condition operator: a sigmoid blend `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
 #[inline(always)]
 pub fn cond<T: Real>(a: T, b: T, c: T) -> T {
-    let s = sigmoid(a);
+    blend(sigmoid(a), b, c)
+}
+
+/// `s * b + (1 - s) * c`: [`cond`] once its sigmoid is known.
+#[inline(always)]
+fn blend<T: Real>(s: T, b: T, c: T) -> T {
     s * b + (T::ONE - s) * c
+}
+
+/// [`exp`] of every lane of a batch block, with the same operations ([`Real::exp_lanes`]).
+#[inline(always)]
+pub(crate) fn exp_lanes<T: Real, const N: usize>(x: [T; N]) -> [T; N] {
+    let (lo, hi) = (T::from_f64(EXP_MIN), T::from_f64(EXP_MAX));
+    T::exp_lanes(core::array::from_fn(|l| clamp(x[l], lo, hi)))
+}
+
+/// [`cond`] of every lane of a batch block, with the same operations.
+#[inline(always)]
+pub(crate) fn cond_lanes<T: Real, const N: usize>(a: [T; N], b: [T; N], c: [T; N]) -> [T; N] {
+    let e: [T; N] = T::exp_lanes(core::array::from_fn(|l| -a[l]));
+    core::array::from_fn(|l| blend(sigmoid_from_exp(e[l]), b[l], c[l]))
 }
 
 /// One operator of the symbolic network.

@@ -22,7 +22,8 @@
 //! actions. The batch variants take rows of observations and actions, row-major, and run the
 //! same tape over blocks of [`LANES`] states at once (a second register file, also allocated at
 //! compile time): one generic interpreter ([`run`]) serves both, over a [`Pack`] of one value or
-//! of `LANES`.
+//! of `LANES`. In a block, the kernels run in their lane forms ([`crate::kernels::lanes`]),
+//! which compile to SIMD in `f32` and return the scalar kernels' bits.
 
 use crate::error::EvalError;
 use crate::ops::{self, Real};
@@ -50,6 +51,17 @@ impl Unary {
             Unary::Cos => x.cos(),
             Unary::Exp => ops::exp(x),
             Unary::Log => ops::log(x),
+        }
+    }
+
+    /// [`Unary::apply`] to every lane of a batch block, through the kernels' lane forms.
+    #[inline(always)]
+    fn apply_lanes<T: Real, const N: usize>(self, x: [T; N]) -> [T; N] {
+        match self {
+            Unary::Sin => T::sin_lanes(x),
+            Unary::Cos => T::cos_lanes(x),
+            Unary::Exp => ops::exp_lanes(x),
+            Unary::Log => core::array::from_fn(|l| ops::log(x[l])),
         }
     }
 }
@@ -327,12 +339,16 @@ fn check_finite_actions<T: Real>(action: &[T], row: usize) -> Result<(), EvalErr
 }
 
 /// What one register holds: a single value (one state) or [`LANES`] of them (a batch block).
-/// The interpreter is written once against this; each operation is applied lane by lane.
+/// The interpreter is written once against this. Arithmetic is applied lane by lane; the
+/// kernels (`unary`, `cond`, `transform`) go through their lane forms, which compile to SIMD.
 trait Pack<T: Real>: Copy {
     fn splat(v: T) -> Self;
     fn map(self, f: impl Fn(T) -> T) -> Self;
     fn zip(self, other: Self, f: impl Fn(T, T) -> T) -> Self;
-    fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self;
+    fn unary(self, op: Unary) -> Self;
+    fn cond(self, b: Self, c: Self) -> Self;
+    /// The output transform of [`crate::policy::output_transform`] with the action's bounds.
+    fn transform(self, map: OutMap<T>) -> Self;
 }
 
 impl<T: Real> Pack<T> for T {
@@ -349,8 +365,21 @@ impl<T: Real> Pack<T> for T {
         f(self, other)
     }
     #[inline(always)]
-    fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self {
-        f(self, b, c)
+    fn unary(self, op: Unary) -> Self {
+        op.apply(self)
+    }
+    #[inline(always)]
+    fn cond(self, b: Self, c: Self) -> Self {
+        ops::cond(self, b, c)
+    }
+    #[inline(always)]
+    fn transform(self, map: OutMap<T>) -> Self {
+        // The same operations as the lanes' form below. With the `tanh` hoisted out of the
+        // `match` as there, the single-state program was 2-7 % slower on x86 (A/B runs).
+        match map {
+            OutMap::Tanh => self.tanh(),
+            OutMap::Scaled { lo, range } => map_tanh(self.tanh(), lo, range),
+        }
     }
 }
 
@@ -368,8 +397,20 @@ impl<T: Real> Pack<T> for [T; LANES] {
         core::array::from_fn(|l| f(self[l], other[l]))
     }
     #[inline(always)]
-    fn zip3(self, b: Self, c: Self, f: impl Fn(T, T, T) -> T) -> Self {
-        core::array::from_fn(|l| f(self[l], b[l], c[l]))
+    fn unary(self, op: Unary) -> Self {
+        op.apply_lanes(self)
+    }
+    #[inline(always)]
+    fn cond(self, b: Self, c: Self) -> Self {
+        ops::cond_lanes(self, b, c)
+    }
+    #[inline(always)]
+    fn transform(self, map: OutMap<T>) -> Self {
+        let t = T::tanh_lanes(self);
+        match map {
+            OutMap::Tanh => t,
+            OutMap::Scaled { lo, range } => t.map(|t| map_tanh(t, lo, range)),
+        }
     }
 }
 
@@ -465,15 +506,17 @@ fn linear<T: Real, P: Pack<T>>(terms: &[(T, Reg)], bias: T, regs: &Regs<'_, P>) 
     acc
 }
 
-/// The output transform of [`crate::policy::output_transform`].
+/// `tanh(f)` mapped to the bounds `[lo, lo + range]`, as [`crate::policy::output_transform`].
 #[inline(always)]
-fn transform<T: Real, P: Pack<T>>(f: P, map: OutMap<T>) -> P {
-    match map {
-        OutMap::Tanh => f.map(T::tanh),
-        OutMap::Scaled { lo, range } => {
-            f.map(|x| lo + (x.tanh() + T::ONE) * T::from_f64(0.5) * range)
-        }
-    }
+fn map_tanh<T: Real>(t: T, lo: T, range: T) -> T {
+    lo + (t + T::ONE) * T::from_f64(0.5) * range
+}
+
+/// `out[action] = transform(f)` with the action's bounds (`out_map` has one entry per action,
+/// like `out`, which [`check_operands`] checked `action` against).
+#[inline(always)]
+fn emit<T: Real, P: Pack<T>>(out: &mut Regs<'_, P>, out_map: &[OutMap<T>], action: u32, f: P) {
+    out.set(action, f.transform(at(out_map, action)));
 }
 
 /// Runs the tape once. `regs` holds the observation in its first registers.
@@ -498,10 +541,6 @@ unsafe fn run<T: Real, P: Pack<T>>(
         // function's contract).
         unsafe { terms.get_unchecked(range) }
     };
-    let emit = |out: &mut Regs<'_, P>, action: u32, f: P| {
-        // `out_map` has one entry per action, like `out`.
-        out.set(action, transform(f, at(out_map, action)));
-    };
     for ins in tape {
         match *ins {
             Instr::Lin {
@@ -517,7 +556,7 @@ unsafe fn run<T: Real, P: Pack<T>>(
                 regs.set(dst, regs.get(src).map(|x| bias + w * x));
             }
             Instr::Apply { op, dst, src } => {
-                regs.set(dst, regs.get(src).map(|x| op.apply(x)));
+                regs.set(dst, regs.get(src).unary(op));
             }
             Instr::ApplyAffine {
                 op,
@@ -525,7 +564,7 @@ unsafe fn run<T: Real, P: Pack<T>>(
                 src,
                 w,
                 bias,
-            } => regs.set(dst, regs.get(src).map(|x| op.apply(bias + w * x))),
+            } => regs.set(dst, regs.get(src).map(|x| bias + w * x).unary(op)),
             Instr::ApplyLin {
                 op,
                 dst,
@@ -533,7 +572,7 @@ unsafe fn run<T: Real, P: Pack<T>>(
                 len,
                 bias,
             } => {
-                let v = linear(span(start, len), bias, &regs).map(|x| op.apply(x));
+                let v = linear(span(start, len), bias, &regs).unary(op);
                 regs.set(dst, v);
             }
             Instr::Mul { dst, a, b } => {
@@ -549,21 +588,31 @@ unsafe fn run<T: Real, P: Pack<T>>(
                 regs.set(dst, regs.src(a).zip(regs.src(b), |x, y| x / y));
             }
             Instr::Cond { dst, a, b, c } => {
-                regs.set(dst, regs.src(a).zip3(regs.src(b), regs.src(c), ops::cond));
+                regs.set(dst, regs.src(a).cond(regs.src(b), regs.src(c)));
             }
-            Instr::Out { action, src } => emit(&mut out, action, regs.get(src)),
+            Instr::Out { action, src } => emit(&mut out, out_map, action, regs.get(src)),
             Instr::OutAffine {
                 action,
                 src,
                 w,
                 bias,
-            } => emit(&mut out, action, regs.get(src).map(|x| bias + w * x)),
+            } => emit(
+                &mut out,
+                out_map,
+                action,
+                regs.get(src).map(|x| bias + w * x),
+            ),
             Instr::OutLin {
                 action,
                 start,
                 len,
                 bias,
-            } => emit(&mut out, action, linear(span(start, len), bias, &regs)),
+            } => emit(
+                &mut out,
+                out_map,
+                action,
+                linear(span(start, len), bias, &regs),
+            ),
         }
     }
 }

@@ -19,6 +19,20 @@ fn run<T: Real>(p: &Policy, prog: &mut Program<T>, obs: &[f64]) -> (Vec<f64>, Ve
     )
 }
 
+/// Whether `act_batch` over the rows of `inputs` gives `act`'s actions row by row, bit for bit.
+fn batch_equals_single<T: Real>(p: &Policy, prog: &mut Program<T>, inputs: &[Vec<f64>]) -> bool {
+    let flat: Vec<T> = inputs.concat().into_iter().map(T::from_f64).collect();
+    let mut batch = vec![T::ZERO; inputs.len() * p.action_dim()];
+    prog.act_batch(&flat, &mut batch);
+    inputs.iter().enumerate().all(|(r, obs)| {
+        let (_, single) = run(p, prog, obs);
+        let row = &batch[r * p.action_dim()..(r + 1) * p.action_dim()];
+        row.iter()
+            .zip(&single)
+            .all(|(a, b)| common::same(a.to_f64(), *b))
+    })
+}
+
 fn policy_and_obs() -> impl Strategy<Value = (Policy, Vec<Vec<f64>>)> {
     common::policy().prop_flat_map(|p| {
         let n = p.obs_dim();
@@ -49,17 +63,9 @@ proptest! {
                 prop_assert!(common::same(*a, *b), "f32 tree {a} tape {b}\n{}", p.to_text());
             }
         }
-        // Batch: the rows one after the other.
-        let flat: Vec<f64> = inputs.concat();
-        let mut batch = vec![0.0; inputs.len() * p.action_dim()];
-        p64.act_batch(&flat, &mut batch);
-        for (r, obs) in inputs.iter().enumerate() {
-            let (_, single) = run(&p, &mut p64, obs);
-            let row = &batch[r * p.action_dim()..(r + 1) * p.action_dim()];
-            for (a, b) in row.iter().zip(&single) {
-                prop_assert!(common::same(*a, *b));
-            }
-        }
+        // Batch: the rows one after the other (in f32 through the SIMD lane kernels).
+        prop_assert!(batch_equals_single(&p, &mut p64, &inputs), "f64 batch\n{}", p.to_text());
+        prop_assert!(batch_equals_single(&p, &mut p32, &inputs), "f32 batch\n{}", p.to_text());
     }
 
     /// For finite arguments every regularized operator is finite (the clamps' purpose), up to

@@ -398,3 +398,68 @@ fn sinf_and_cosf_special_values() {
         }
     }
 }
+
+/// The lane forms (`kernels::lanes`, used by batch evaluation) return the scalar kernels' bits
+/// in every lane: on a sample of every `f32` bit pattern, and on the edges of each kernel's
+/// fast range mixed into blocks of ordinary values (so a block that needs the scalar pass
+/// also holds lanes that do not).
+#[test]
+fn lane_kernels_equal_the_scalar_kernels_bit_for_bit() {
+    let edges = [
+        0.0f32,
+        -0.0,
+        f32::from_bits(1),
+        f32::MIN_POSITIVE,
+        2.441_406_3e-4,
+        -f32::from_bits(2.441_406_3e-4f32.to_bits() - 1),
+        core::f32::consts::FRAC_PI_4,
+        -86.0,
+        f32::from_bits((-86.0f32).to_bits() - 1),
+        88.0,
+        f32::from_bits(88.0f32.to_bits() - 1),
+        -103.972_08,
+        88.722_84,
+        10.0,
+        -f32::from_bits(10.0f32.to_bits() - 1),
+        4096.0,
+        -f32::from_bits(4096.0f32.to_bits() - 1),
+        1e30,
+        f32::MAX,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+        -f32::NAN,
+    ];
+    let mut values: Vec<f32> = (0..=u32::MAX).step_by(1031).map(f32::from_bits).collect();
+    for (i, &e) in edges.iter().enumerate() {
+        // Each edge at each lane position, among ordinary arguments.
+        for lane in 0..8 {
+            let mut block = [0.3f32, -1.7, 2.5, 0.01, -7.0, 40.0, 3.0, -0.5];
+            block[lane] = e;
+            block[(lane + 1 + i) % 8] = edges[(i + 5) % edges.len()];
+            values.extend_from_slice(&block);
+        }
+    }
+    values.resize(values.len().next_multiple_of(8), 1.0);
+    let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+    type Pair = (&'static str, fn(f32) -> f32, fn([f32; 8]) -> [f32; 8]);
+    let kernels: [Pair; 4] = [
+        ("expf", kernels::expf, kernels::lanes::expf::<8>),
+        ("tanhf", kernels::tanhf, kernels::lanes::tanhf::<8>),
+        ("sinf", kernels::sinf, kernels::lanes::sinf::<8>),
+        ("cosf", kernels::cosf, kernels::lanes::cosf::<8>),
+    ];
+    for (name, scalar, lanes) in kernels {
+        for block in values.chunks_exact(8) {
+            let block: [f32; 8] = block.try_into().unwrap();
+            let got = lanes(block);
+            for (x, g) in block.iter().zip(got) {
+                let want = scalar(*x);
+                assert!(
+                    same(g, want),
+                    "{name} lanes({x:e}) = {g:e}, scalar {want:e}, in block {block:?}"
+                );
+            }
+        }
+    }
+}

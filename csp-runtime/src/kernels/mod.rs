@@ -33,6 +33,12 @@
 //! policy's evaluation the difference mostly disappears among the other work (the ratios
 //! bench).
 //!
+//! [`lanes`] has the `f32` kernels over several values at once, for batch evaluation: every
+//! lane runs the scalar kernel's branch-free body and the rare out-of-range lanes are redone by
+//! the scalar kernel, so each lane gets the scalar kernel's bits while a block compiles to SIMD
+//! (`Program::act_batch` in `f32` took 0.44x of the single-state time per state on the 58-node
+//! bench policy, against 0.73x with the scalar kernels lane by lane).
+//!
 //! The two files `double.rs` and `single.rs` are also emitted verbatim into the Rust source
 //! csp-export writes (inside a module `csp_kernels`, the files its functions use), so a
 //! generated controller computes the runtime's actions bit for bit. Keep them self-contained:
@@ -40,6 +46,7 @@
 //! tests.
 
 mod double;
+pub mod lanes;
 mod single;
 
 pub use double::{exp, tanh};

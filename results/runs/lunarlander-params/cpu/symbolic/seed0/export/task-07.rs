@@ -244,7 +244,8 @@ mod csp_kernels {
     }
 
     // csp-runtime's `f32` `expf`, `tanhf`, `sinf` and `cosf` (its module `kernels` says how and
-    // why).
+    // why). The branch-free bodies behind their range tests are `pub(super)`: csp-runtime's
+    // batch evaluation runs them on several values at once.
 
     /// `1 / ln 2` in `f32`.
     const INV_LN2_F32: f32 = core::f32::consts::LOG2_E;
@@ -262,10 +263,23 @@ mod csp_kernels {
     /// `|r| <= ln2/2`, and Taylor to degree 7 (remainder below 2^-27 relative).
     #[inline]
     pub fn expf(x: f32) -> f32 {
-        // Results stay normal and finite inside this range.
-        if !(x > -86.0 && x < 88.0) {
-            return expf_outside_normal_range(x);
+        if expf_result_is_normal(x) {
+            expf_normal(x)
+        } else {
+            expf_outside_normal_range(x)
         }
+    }
+
+    /// Whether `e^x` is normal and finite with room to spare: where [`expf_normal`] computes
+    /// [`expf`] (false for NaN).
+    #[inline(always)]
+    pub(super) fn expf_result_is_normal(x: f32) -> bool {
+        x > -86.0 && x < 88.0
+    }
+
+    /// [`expf`] where [`expf_result_is_normal`]: no branch.
+    #[inline(always)]
+    pub(super) fn expf_normal(x: f32) -> f32 {
         let (r, n) = expf_reduce(x);
         let s = pow2f(n);
         s + s * expm1f_reduced(r)
@@ -325,16 +339,22 @@ mod csp_kernels {
     pub fn tanhf(x: f32) -> f32 {
         let a = f32::from_bits(x.to_bits() & !SIGN_F32);
         let t = if a < 10.0 {
-            let (r, n) = expf_reduce(2.0 * a);
-            let s = pow2f(n);
-            let m = (s - 1.0) + s * expm1f_reduced(r);
-            m / (m + 2.0)
+            tanhf_below_ten(a)
         } else if a.is_nan() {
             return x;
         } else {
             1.0
         };
         f32::from_bits(t.to_bits() | (x.to_bits() & SIGN_F32))
+    }
+
+    /// `tanh(a)` for `0 <= a < 10`: no branch.
+    #[inline(always)]
+    pub(super) fn tanhf_below_ten(a: f32) -> f32 {
+        let (r, n) = expf_reduce(2.0 * a);
+        let s = pow2f(n);
+        let m = (s - 1.0) + s * expm1f_reduced(r);
+        m / (m + 2.0)
     }
 
     /// `π/2` in four parts, `P1 + P2 + P3 + P4` (the sum is within 2^-68 of `π/2`). The first three
@@ -346,7 +366,9 @@ mod csp_kernels {
     /// Below this, `sinf` and `cosf` reduce in `f32` (`|n| < 2^12`); above, and for NaN and the
     /// infinities, they call `libm`'s, which reduce in `f64` (rare: operator arguments are
     /// combinations of bounded observations).
-    const TRIG_LIMIT_F32: f32 = 4096.0;
+    pub(super) const TRIG_LIMIT_F32: f32 = 4096.0;
+    /// Below this (`2^-12`), `sin(x)` rounds to `x` itself.
+    pub(super) const SIN_IS_X_BELOW_F32: f32 = 2.441_406_3e-4;
 
     /// `sin(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::sinf` above): within 0.85 ulp
     /// of the exact result there (`libm::sinf`, which computes in `f64`, is within 0.5; on a
@@ -356,17 +378,23 @@ mod csp_kernels {
     #[inline]
     pub fn sinf(x: f32) -> f32 {
         let a = f32::from_bits(x.to_bits() & !SIGN_F32);
-        if a < 2.441_406_3e-4 {
+        if a < SIN_IS_X_BELOW_F32 {
             return x;
         }
         if a < TRIG_LIMIT_F32 {
-            let (r, tail, n) = trig_reduce(x);
-            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
-            let v = if n & 1 == 0 { s } else { c };
-            f32::from_bits(v.to_bits() ^ ((n & 2) << 30))
+            sinf_reduced(x)
         } else {
             sinf_outside_reduction_range(x)
         }
+    }
+
+    /// [`sinf`] for `|x| < 4096`, `x` not below `2^-12` in magnitude: no branch.
+    #[inline(always)]
+    pub(super) fn sinf_reduced(x: f32) -> f32 {
+        let (r, tail, n) = trig_reduce(x);
+        let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+        let v = if n & 1 == 0 { s } else { c };
+        f32::from_bits(v.to_bits() ^ ((n & 2) << 30))
     }
 
     /// `cos(x)` in `f32` arithmetic only for `|x| < 4096` (`libm::cosf` above), within 0.85 ulp
@@ -375,13 +403,19 @@ mod csp_kernels {
     pub fn cosf(x: f32) -> f32 {
         let a = f32::from_bits(x.to_bits() & !SIGN_F32);
         if a < TRIG_LIMIT_F32 {
-            let (r, tail, n) = trig_reduce(x);
-            let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
-            let v = if n & 1 == 0 { c } else { s };
-            f32::from_bits(v.to_bits() ^ ((n.wrapping_add(1) & 2) << 30))
+            cosf_reduced(x)
         } else {
             cosf_outside_reduction_range(x)
         }
+    }
+
+    /// [`cosf`] for `|x| < 4096`: no branch.
+    #[inline(always)]
+    pub(super) fn cosf_reduced(x: f32) -> f32 {
+        let (r, tail, n) = trig_reduce(x);
+        let (s, c) = (sin_reduced(r, tail), cos_reduced(r, tail));
+        let v = if n & 1 == 0 { c } else { s };
+        f32::from_bits(v.to_bits() ^ ((n.wrapping_add(1) & 2) << 30))
     }
 
     /// [`sinf`] for `|x| >= 4096`, NaN and the infinities.
