@@ -5,7 +5,8 @@
 //! registers and runs the tape once, front to back: no recursion, no allocation, no branches but
 //! the instruction dispatch and the operators' own, and no bounds checks: every operand is
 //! checked against the register file once, when the program is built ([`check_operands`]),
-//! which is the crate's only `unsafe`. The register file is allocated at compile
+//! which is the crate's only `unsafe` besides calling the methods' AVX copies on a CPU that has
+//! AVX ([`cpu_has_avx`]). The register file is allocated at compile
 //! time and lives in the program, which is why the evaluation methods take `&mut self`; for
 //! several threads, clone the program (it is small: a few hundred bytes for a pruned policy).
 //!
@@ -220,6 +221,28 @@ impl<T: Real> Program<T> {
     pub fn act(&mut self, obs: &[T], action: &mut [T]) {
         assert_eq!(obs.len(), self.obs_dim, "observation length");
         assert_eq!(action.len(), self.action_dim, "action length");
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if cpu_has_avx() {
+            // SAFETY: the CPU has AVX.
+            unsafe { self.act_avx(obs, action) };
+            return;
+        }
+        self.act_body(obs, action);
+    }
+
+    /// [`Program::act`]'s body compiled for AVX (see [`cpu_has_avx`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx")]
+    unsafe fn act_avx(&mut self, obs: &[T], action: &mut [T]) {
+        self.act_body(obs, action);
+    }
+
+    /// [`Program::act`] once the lengths are checked.
+    #[inline(always)]
+    fn act_body(&mut self, obs: &[T], action: &mut [T]) {
         self.regs[..self.obs_dim].copy_from_slice(obs);
         // SAFETY: `new` checked the tape against this register file and `action_dim` actions,
         // and `action` has that length (asserted above).
@@ -254,6 +277,29 @@ impl<T: Real> Program<T> {
         let rows = actions.len() / a;
         assert_eq!(actions.len(), rows * a, "action length");
         assert_eq!(obs.len(), rows * n, "observation length");
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if cpu_has_avx() {
+            // SAFETY: the CPU has AVX.
+            unsafe { self.act_batch_avx(obs, actions, rows) };
+            return;
+        }
+        self.act_batch_body(obs, actions, rows);
+    }
+
+    /// [`Program::act_batch`]'s body compiled for AVX (see [`cpu_has_avx`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx")]
+    unsafe fn act_batch_avx(&mut self, obs: &[T], actions: &mut [T], rows: usize) {
+        self.act_batch_body(obs, actions, rows);
+    }
+
+    /// [`Program::act_batch`] over `rows` rows, once the lengths are checked.
+    #[inline(always)]
+    fn act_batch_body(&mut self, obs: &[T], actions: &mut [T], rows: usize) {
+        let (n, a) = (self.obs_dim, self.action_dim);
         for first in (0..rows).step_by(LANES) {
             let k = LANES.min(rows - first);
             for l in 0..k {
@@ -318,6 +364,20 @@ impl<T: Real> Program<T> {
         }
         Ok(())
     }
+}
+
+/// Whether the evaluation methods can run their AVX copies: this x86-64 CPU has AVX (the
+/// `std` feature's runtime detection, cached after the first call). The copies are the same
+/// code compiled for AVX (which includes SSE4.1 and the VEX encoding): on the AMD VM of
+/// 2026-12-19 the 58-node `f32` program took 0.85x the time per state and its batches 0.84x
+/// (SSE4.1 alone gave about half of that). The same IEEE operations, so the same bits: no FMA
+/// is enabled, and the tests compare them with the tree evaluator, which is compiled without
+/// AVX. Without `std`, build for the CPU instead (`-C target-cpu=native` or
+/// `-C target-feature=+avx`).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[inline]
+fn cpu_has_avx() -> bool {
+    std::arch::is_x86_feature_detected!("avx")
 }
 
 fn check_finite_obs<T: Real>(obs: &[T], row: usize) -> Result<(), EvalError> {
