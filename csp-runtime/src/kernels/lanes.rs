@@ -40,20 +40,35 @@ fn redo<const N: usize>(
     }
 }
 
+/// `[$body(x) for each lane x]`, where `$fast(x)` holds; the other lanes get `$scalar(x)`,
+/// afterwards ([`redo`]). A macro rather than a function taking closures: through a function,
+/// the batch of the 205-node policy ran some 5 % slower (A/B, 2026-12-19).
+macro_rules! body_or_scalar {
+    ($x:expr, $fast:expr, $body:expr, $scalar:expr) => {{
+        let x = $x;
+        let mut out = [0.0; N];
+        let mut all_fast = true;
+        for (o, &v) in out.iter_mut().zip(&x) {
+            let fast = $fast(v);
+            all_fast &= fast;
+            *o = $body(if fast { v } else { 0.0 }, v);
+        }
+        if !all_fast {
+            redo(&mut out, &x, $fast, $scalar);
+        }
+        out
+    }};
+}
+
 /// [`single::expf`] of every lane.
 #[inline(always)]
 pub fn expf<const N: usize>(x: [f32; N]) -> [f32; N] {
-    let mut out = [0.0; N];
-    let mut all_fast = true;
-    for (o, &v) in out.iter_mut().zip(&x) {
-        let fast = expf_result_is_normal(v);
-        all_fast &= fast;
-        *o = expf_normal(if fast { v } else { 0.0 });
-    }
-    if !all_fast {
-        redo(&mut out, &x, expf_result_is_normal, single::expf);
-    }
-    out
+    body_or_scalar!(
+        x,
+        expf_result_is_normal,
+        |a, _| expf_normal(a),
+        single::expf
+    )
 }
 
 /// [`single::tanhf`] of every lane (no scalar pass: its out-of-range results are constants).
@@ -71,37 +86,24 @@ pub fn tanhf<const N: usize>(x: [f32; N]) -> [f32; N] {
     out
 }
 
-/// [`single::sinf`] of every lane.
+/// Whether `sinf` and `cosf` reduce `x` in `f32` (their branch-free body).
+#[inline(always)]
+fn trig_reduces(x: f32) -> bool {
+    abs(x) < TRIG_LIMIT_F32
+}
+
+/// [`single::sinf`] of every lane: `x` itself below `2^-12`.
 #[inline(always)]
 pub fn sinf<const N: usize>(x: [f32; N]) -> [f32; N] {
-    let fast = |v: f32| abs(v) < TRIG_LIMIT_F32;
-    let mut out = [0.0; N];
-    let mut all_fast = true;
-    for (o, &v) in out.iter_mut().zip(&x) {
-        let reduce = fast(v);
-        all_fast &= reduce;
-        let s = sinf_reduced(if reduce { v } else { 0.0 });
-        *o = if abs(v) < SIN_IS_X_BELOW_F32 { v } else { s };
-    }
-    if !all_fast {
-        redo(&mut out, &x, fast, single::sinf);
-    }
-    out
+    let body = |a, v: f32| {
+        let s = sinf_reduced(a);
+        if abs(v) < SIN_IS_X_BELOW_F32 { v } else { s }
+    };
+    body_or_scalar!(x, trig_reduces, body, single::sinf)
 }
 
 /// [`single::cosf`] of every lane.
 #[inline(always)]
 pub fn cosf<const N: usize>(x: [f32; N]) -> [f32; N] {
-    let fast = |v: f32| abs(v) < TRIG_LIMIT_F32;
-    let mut out = [0.0; N];
-    let mut all_fast = true;
-    for (o, &v) in out.iter_mut().zip(&x) {
-        let reduce = fast(v);
-        all_fast &= reduce;
-        *o = cosf_reduced(if reduce { v } else { 0.0 });
-    }
-    if !all_fast {
-        redo(&mut out, &x, fast, single::cosf);
-    }
-    out
+    body_or_scalar!(x, trig_reduces, |a, _| cosf_reduced(a), single::cosf)
 }
