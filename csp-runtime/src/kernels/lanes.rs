@@ -7,7 +7,7 @@
 //! rare lanes outside the range are recomputed by the scalar kernel afterwards. So each
 //! function returns exactly the scalar kernel's bits in every lane (tested in
 //! `tests/kernels.rs`), and a block of lanes compiles to vector instructions (SSE2 on any
-//! x86-64: four `f32` at a time).
+//! x86-64, four `f32` at a time; eight in `act_batch`'s AVX copy).
 
 use super::single::{
     self, SIN_IS_X_BELOW_F32, TRIG_LIMIT_F32, cosf_reduced, expf_normal, expf_result_is_normal,
@@ -23,8 +23,8 @@ fn abs(x: f32) -> f32 {
     f32::from_bits(x.to_bits() & !SIGN)
 }
 
-/// Recomputes with `scalar` the lanes where `fast` does not hold. Out of line: no lane needs it
-/// for the arguments a policy's operators see.
+/// Recomputes with `scalar` the lanes where `fast` does not hold. Out of line, because it is
+/// rare: the operators clamp `exp`'s argument, and `sin` and `cos` need `|x| >= 4096` or NaN.
 #[cold]
 #[inline(never)]
 fn redo<const N: usize>(
@@ -40,9 +40,11 @@ fn redo<const N: usize>(
     }
 }
 
-/// `[$body(x) for each lane x]`, where `$fast(x)` holds; the other lanes get `$scalar(x)`,
-/// afterwards ([`redo`]). A macro rather than a function taking closures: through a function,
-/// the batch of the 205-node policy ran some 5 % slower (A/B, 2026-12-19).
+/// `$body(x, x)` for each lane `x` where `$fast(x)` holds, and `$scalar(x)` for the others,
+/// afterwards ([`redo`]); `$body(0, x)` is computed and discarded there, so the loop has no
+/// branch. An array of the calling function's `N` lanes. A macro rather than a function taking
+/// closures: through a function, the batch of the 205-node policy ran some 5 % slower (A/B,
+/// 2026-12-19).
 macro_rules! body_or_scalar {
     ($x:expr, $fast:expr, $body:expr, $scalar:expr) => {{
         let x = $x;
