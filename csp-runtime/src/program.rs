@@ -219,8 +219,6 @@ impl<T: Real> Program<T> {
     /// If `obs.len() != obs_dim()` or `action.len() != action_dim()`.
     #[inline]
     pub fn act(&mut self, obs: &[T], action: &mut [T]) {
-        assert_eq!(obs.len(), self.obs_dim, "observation length");
-        assert_eq!(action.len(), self.action_dim, "action length");
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if cpu_has_avx() {
             // SAFETY: the CPU has AVX.
@@ -240,9 +238,11 @@ impl<T: Real> Program<T> {
         self.act_body(obs, action);
     }
 
-    /// [`Program::act`] once the lengths are checked.
+    /// [`Program::act`]'s body.
     #[inline(always)]
     fn act_body(&mut self, obs: &[T], action: &mut [T]) {
+        assert_eq!(obs.len(), self.obs_dim, "observation length");
+        assert_eq!(action.len(), self.action_dim, "action length");
         self.regs[..self.obs_dim].copy_from_slice(obs);
         // SAFETY: `new` checked the tape against this register file and `action_dim` actions,
         // and `action` has that length (asserted above).
