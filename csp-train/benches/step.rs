@@ -82,6 +82,14 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Median ms per gradient step of `cfg` at sizes `obs`/`act`, and the phase profile.
+/// The task set of a bench on random replay data (its encoder context needs none).
+fn no_tasks() -> csp_envs::TaskSet {
+    csp_envs::TaskSet {
+        train: Vec::new(),
+        test: Vec::new(),
+    }
+}
+
 fn bench_steps(
     cfg: &TrainConfig,
     obs: usize,
@@ -90,7 +98,7 @@ fn bench_steps(
 ) -> Result<(f64, PhaseTimes)> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut agent = Agent::new(cfg, &spec(obs, act), &dev, &mut rng)?;
+    let mut agent = Agent::new(cfg, &spec(obs, act), &no_tasks(), &dev, &mut rng)?;
     let buffers = random_buffers(cfg.meta_batch.max(10), obs, act, &mut rng);
     let layout = agent.model.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(cfg);
@@ -135,8 +143,8 @@ fn collection_speed(family: &str) -> Result<f64> {
     cfg.seed = 0;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let agent = Agent::new(&cfg, &spec, &dev, &mut rng)?;
     let tasks = fam.sample_tasks(0);
+    let agent = Agent::new(&cfg, &spec, &tasks, &dev, &mut rng)?;
     let mut env = fam.make_env()?;
     env.set_task(&tasks.train[0])?;
     let mut buffers = TaskBuffers::new(1, spec.obs_dim, spec.action_dim, 100_000);
@@ -152,6 +160,7 @@ fn collection_speed(family: &str) -> Result<f64> {
             ZSource::Prior,
             true,
             100,
+            None,
             &mut rng,
         )?;
         steps += c.steps;
@@ -164,6 +173,7 @@ fn collection_speed(family: &str) -> Result<f64> {
             ZSource::Posterior,
             false,
             100,
+            None,
             &mut rng,
         )?;
         steps += c.steps;

@@ -6,22 +6,26 @@
 //! created in that fixed order from one seeded RNG, so a seed fixes the initial network.
 
 use crate::actor::{Actor, MlpActor, RegWeights, SymbolicActor};
-use crate::config::{PolicyKind, TrainConfig};
+use crate::config::{ContextSource, PolicyKind, TrainConfig};
 use crate::critic::TwinCritic;
 use crate::encoder::{ContextLayout, Encoder};
 use crate::host::HostActor;
 use crate::optim::Adam;
 use crate::params::ParamStore;
+use crate::task_space::TaskSpace;
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
-use csp_envs::EnvSpec;
+use csp_envs::{EnvSpec, Task, TaskSet};
 use csp_runtime::SymbolicArch;
 use rand_chacha::ChaCha8Rng;
 
-/// The networks a policy needs at inference: encoder (absent in single-task mode) and actor.
+/// The networks a policy needs at inference: encoder (absent in single-task mode and with the
+/// oracle context) and actor.
 #[derive(Clone, Debug)]
 pub struct PolicyModel {
     pub encoder: Option<Encoder>,
+    /// With `context = "oracle"`: the task space whose points are z.
+    pub oracle: Option<TaskSpace>,
     pub actor: Actor,
     pub obs_dim: usize,
     pub action_dim: usize,
@@ -30,17 +34,25 @@ pub struct PolicyModel {
 }
 
 impl PolicyModel {
-    /// Creates the encoder (`encoder.`) and the actor (`actor.`) in `ps`.
+    /// Creates the encoder (`encoder.`) and the actor (`actor.`) in `ps`. `tasks` is the run's
+    /// task set (the oracle context is fitted on its train tasks).
     pub fn new(
         ps: &mut ParamStore,
         cfg: &TrainConfig,
         obs_dim: usize,
         action_dim: usize,
+        tasks: &TaskSet,
         rng: &mut ChaCha8Rng,
     ) -> Result<Self> {
         let (n, a) = (obs_dim, action_dim);
-        let latent = cfg.effective_latent();
-        let encoder = if latent > 0 {
+        let oracle = match (cfg.single_task, cfg.context) {
+            (false, ContextSource::Oracle) => Some(TaskSpace::fit(&tasks.train)?),
+            _ => None,
+        };
+        let latent = oracle
+            .as_ref()
+            .map_or(cfg.effective_latent(), TaskSpace::dim);
+        let encoder = if latent > 0 && oracle.is_none() {
             let layout = ContextLayout {
                 obs_dim: n,
                 action_dim: a,
@@ -71,6 +83,7 @@ impl PolicyModel {
         };
         Ok(Self {
             encoder,
+            oracle,
             actor,
             obs_dim: n,
             action_dim: a,
@@ -85,6 +98,16 @@ impl PolicyModel {
             Actor::Symbolic(s) => Some(s.net.arch()),
             Actor::Mlp(_) => None,
         }
+    }
+
+    /// Whether the policy takes a z at all (false in single-task mode).
+    pub fn is_contextual(&self) -> bool {
+        self.latent_dim > 0
+    }
+
+    /// The oracle context's z of `task` (`None` unless `context = "oracle"`).
+    pub fn oracle_z(&self, task: &Task) -> Result<Option<Vec<f32>>> {
+        self.oracle.as_ref().map(|s| s.z(task)).transpose()
     }
 
     /// Posterior `(mean, var)` of z given context rows (`rows x layout.width()` values).
@@ -132,11 +155,12 @@ impl Agent {
     pub fn new(
         cfg: &TrainConfig,
         spec: &EnvSpec,
+        tasks: &TaskSet,
         device: &Device,
         rng: &mut ChaCha8Rng,
     ) -> Result<Self> {
         let mut ps = ParamStore::new(device);
-        let model = PolicyModel::new(&mut ps, cfg, spec.obs_dim, spec.action_dim, rng)?;
+        let model = PolicyModel::new(&mut ps, cfg, spec.obs_dim, spec.action_dim, tasks, rng)?;
         let q_in = spec.obs_dim + spec.action_dim + model.latent_dim;
         let critic = TwinCritic::new(&mut ps, q_in, &cfg.critic_hidden, rng)?;
         let lr = cfg.learning_rate;

@@ -133,7 +133,8 @@ pub struct Collected {
 }
 
 /// Collects at least `steps` transitions of task `task` into its RL buffer (and its encoder
-/// buffer when `to_encoder`), exploring with z from `source`.
+/// buffer when `to_encoder`), exploring with z from `source`, or with `oracle_z` when given
+/// (the oracle context: the task's own parameters, whatever the phase).
 #[expect(clippy::too_many_arguments, reason = "one collection phase's inputs")]
 pub fn collect(
     model: &PolicyModel,
@@ -144,11 +145,13 @@ pub fn collect(
     source: ZSource,
     to_encoder: bool,
     context_size: usize,
+    oracle_z: Option<&[f32]>,
     rng: &mut ChaCha8Rng,
 ) -> Result<Collected> {
     let mut done = Collected::default();
     while done.steps < steps {
         let z = match (&model.encoder, source) {
+            _ if oracle_z.is_some() => oracle_z.map(<[f32]>::to_vec),
             (None, _) => None,
             (Some(_), ZSource::Prior) => Some(prior_z(model.latent_dim, rng)),
             (Some(enc), ZSource::Posterior) => {

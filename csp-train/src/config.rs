@@ -39,6 +39,19 @@ pub enum PolicyKind {
     Mlp,
 }
 
+/// Where the task variable z comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ContextSource {
+    /// PEARL's encoder infers z from a few transitions of the task (the method).
+    #[default]
+    Encoder,
+    /// A diagnostic: z is the task's true parameters, standardised over the train tasks
+    /// (`task_space::TaskSpace`), and there is no encoder. What an actor does with perfect
+    /// task information bounds what any encoder can give it.
+    Oracle,
+}
+
 /// The symbolic network's operator layers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -154,6 +167,17 @@ config! {
     latent_dim: usize,
     /// Weight beta of the KL term in the encoder loss.
     kl_weight: f64,
+    /// Where z comes from: `encoder` (the method) or `oracle` (the task's standardised true
+    /// parameters, no encoder: a diagnostic). Saved configurations without the field read
+    /// `encoder`.
+    #[arg(value_enum)]
+    #[serde(default)]
+    context: ContextSource,
+    /// Whether the actor loss also trains the encoder through z (z not detached for the
+    /// generator, selector and std network). The spec and PEARL detach it (`false`).
+    #[arg(num_args = 0..=1, default_missing_value = "true")]
+    #[serde(default)]
+    actor_z_grad: bool,
     /// Whether the context includes the next observation.
     #[arg(num_args = 0..=1, default_missing_value = "true")]
     context_next_obs: bool,
@@ -289,6 +313,8 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         encoder_hidden: vec![200, 200, 200],
         latent_dim: 5,
         kl_weight: 1.0,
+        context: ContextSource::Encoder,
+        actor_z_grad: false,
         context_next_obs: family != "cheetah-vel-ood",
         architecture: if family == "cheetah-vel-ood" {
             ArchKind::B
@@ -432,6 +458,16 @@ impl TrainConfig {
         if self.initial_steps == 0 && self.prior_steps == 0 {
             bail!(
                 "config: `initial_steps` and `prior_steps` are both 0: no data would be collected"
+            );
+        }
+        if self.single_task && self.context == ContextSource::Oracle {
+            bail!(
+                "config: `context = \"oracle\"` needs tasks to tell apart; single-task mode has one"
+            );
+        }
+        if self.actor_z_grad && (self.single_task || self.context == ContextSource::Oracle) {
+            bail!(
+                "config field `actor_z_grad` needs an encoder (`context = \"encoder\"`, not single-task)"
             );
         }
         if !self.single_task && self.latent_dim == 0 {

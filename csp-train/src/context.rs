@@ -188,7 +188,8 @@ pub fn collect_context(model: &CspModel, task: &Task, seed: u64) -> Result<Conte
         task: Some(task.clone()),
         label: None,
         transitions,
-        z: None,
+        // With the oracle context z is the task's own point, not inferred from transitions.
+        z: model.policy().oracle_z(task)?,
     })
 }
 

@@ -53,7 +53,7 @@ pub fn prior_context(
 ) -> Result<(Vec<Transition>, Vec<f64>)> {
     let mut context = Vec::new();
     let mut returns = Vec::new();
-    if model.encoder.is_none() {
+    if !model.is_contextual() {
         return Ok((context, returns));
     }
     for _ in 0..n_prior {
@@ -89,32 +89,58 @@ pub fn transition_rows(model: &PolicyModel, context: &[Transition]) -> Result<Ve
     Ok(rows)
 }
 
-/// The protocol on the task `env` is set to.
+/// The z the protocol gives `task` (`env` set to it): the posterior mean after `n_prior` prior
+/// trajectories, whose returns come with it; the task's own point with the oracle context;
+/// `None` in single-task mode.
+pub fn protocol_z(
+    model: &PolicyModel,
+    env: &mut dyn csp_envs::Env,
+    task: &Task,
+    n_prior: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Option<Vec<f32>>, Vec<f64>)> {
+    if let Some(z) = model.oracle_z(task)? {
+        return Ok((Some(z), Vec::new()));
+    }
+    let (context, prior_returns) = prior_context(model, env, n_prior, rng)?;
+    if model.encoder.is_none() {
+        return Ok((None, prior_returns));
+    }
+    if context.is_empty() {
+        bail!("evaluation needs at least one prior trajectory (eval_prior_trajectories = 0)");
+    }
+    let (mean, _) = model.posterior(&transition_rows(model, &context)?)?;
+    Ok((Some(mean), prior_returns))
+}
+
+/// One trajectory of the deployed policy for `z` on the task `env` is set to: its return and
+/// the paths its mask keeps.
+pub fn deployed_return(
+    model: &PolicyModel,
+    env: &mut dyn csp_envs::Env,
+    z: Option<&[f32]>,
+    rng: &mut ChaCha8Rng,
+) -> Result<(f64, usize)> {
+    let policy = model.host_actor(z)?.policy(ActMode::Deterministic, rng);
+    let seed = rng.next_u64();
+    let ep = rollout(env, &policy, seed, rng, |_| {});
+    Ok((ep.ret, policy.kept_paths()))
+}
+
+/// The protocol on `task` (`env` set to it).
 pub fn evaluate_task(
     model: &PolicyModel,
     env: &mut dyn csp_envs::Env,
+    task: &Task,
     n_prior: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<TaskEval> {
-    let (context, prior_returns) = prior_context(model, env, n_prior, rng)?;
-    let z = if model.encoder.is_some() {
-        if context.is_empty() {
-            bail!("evaluation needs at least one prior trajectory (eval_prior_trajectories = 0)");
-        }
-        let (mean, _) = model.posterior(&transition_rows(model, &context)?)?;
-        Some(mean)
-    } else {
-        None
-    };
-    let policy = model
-        .host_actor(z.as_deref())?
-        .policy(ActMode::Deterministic, rng);
-    let seed = rng.next_u64();
-    let ep = rollout(env, &policy, seed, rng, |_| {});
+    let (z, prior_returns) = protocol_z(model, env, task, n_prior, rng)?;
+    let (final_return, kept_paths) = deployed_return(model, env, z.as_deref(), rng)?;
     Ok(TaskEval {
-        final_return: ep.ret,
+        final_return,
         prior_returns,
-        kept_paths: policy.kept_paths(),
+        kept_paths,
         z: z.unwrap_or_default(),
     })
 }
@@ -135,7 +161,7 @@ pub fn evaluate_tasks(
         env.set_task(task)?;
         let mut sum = 0.0;
         for _ in 0..runs {
-            let e = evaluate_task(model, env.as_mut(), n_prior, rng)?;
+            let e = evaluate_task(model, env.as_mut(), task, n_prior, rng)?;
             sum += e.final_return;
             kept += e.kept_paths as f64;
         }

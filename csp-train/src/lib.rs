@@ -17,8 +17,11 @@
 //! * [`trainer`]: the loop (Algorithm 1 with PEARL's data schedule), with [`metrics`],
 //!   [`plots`] and [`checkpoint`]s; [`evaluate`]: the evaluation protocol.
 //! * [`model`] and [`context`]: what `csp-export` reads (`CspModel`, `ctx.json`).
+//! * [`task_space`], [`diagnostics`] and [`ablation`]: whether the context matters (task
+//!   parameters as points, the probe and variance ratio of z, own against foreign z).
 //! * [`allocator`]: the training binary's memory allocator (mimalloc, kept memory).
 
+pub mod ablation;
 pub mod actor;
 pub mod agent;
 pub mod allocator;
@@ -27,6 +30,7 @@ pub mod collect;
 pub mod config;
 pub mod context;
 pub mod critic;
+pub mod diagnostics;
 pub mod encoder;
 pub mod evaluate;
 pub mod fsutil;
@@ -43,6 +47,7 @@ pub mod replay;
 pub mod sac;
 pub mod schedule;
 pub mod symbolic;
+pub mod task_space;
 pub mod trainer;
 
 pub use context::{ContextFile, Transition, collect_context};

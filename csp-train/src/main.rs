@@ -95,6 +95,12 @@ struct EvaluateArgs {
     /// Also report a uniformly random policy on the same tasks (the baseline to beat).
     #[arg(long)]
     random: bool,
+    /// Instead of the plain evaluation: score every test task with z from its own posterior,
+    /// from the farthest train task's, from the next test task's and from the prior mean, and
+    /// report path sets, coefficient spread and the linear probe of z (does the context choose
+    /// the formula?). `--json` writes every figure.
+    #[arg(long)]
+    context_ablation: bool,
     #[arg(long, default_value = "cpu")]
     device: String,
 }
@@ -234,6 +240,27 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
         other => bail!("--tasks: expected test, train or all, got `{other}`"),
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
+    if a.context_ablation {
+        let r = csp_train::ablation::context_ablation(
+            &p.model,
+            family.as_ref(),
+            &p.tasks,
+            runs,
+            p.config.eval_prior_trajectories,
+            &mut rng,
+        )?;
+        println!(
+            "{} (iteration {}), {} test tasks",
+            p.source.display(),
+            p.iteration,
+            p.tasks.test.len()
+        );
+        print!("{}", r.report());
+        if let Some(path) = a.json {
+            csp_train::fsutil::write_atomic(&path, serde_json::to_string_pretty(&r)?.as_bytes())?;
+        }
+        return Ok(());
+    }
     let mut json = serde_json::Map::new();
     json.insert("checkpoint".into(), p.source.display().to_string().into());
     json.insert("iteration".into(), p.iteration.into());

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use std::path::Path;
 
 /// Column names, in file order.
-pub const COLUMNS: [&str; 23] = [
+pub const COLUMNS: [&str; 25] = [
     "iteration",
     "env_steps",
     "grad_steps",
@@ -33,6 +33,8 @@ pub const COLUMNS: [&str; 23] = [
     "test_kept_paths",
     "train_kept_paths",
     "best_iteration",
+    "z_between_within",
+    "z_probe_r2",
 ];
 
 /// One row; `None` is an empty cell (e.g. no evaluation that iteration).

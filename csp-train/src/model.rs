@@ -48,7 +48,14 @@ impl LoadedPolicy {
     fn from_file(f: ModelFile, device: &Device) -> Result<Self> {
         let mut ps = ParamStore::new(device);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let model = PolicyModel::new(&mut ps, &f.config, f.obs_dim, f.action_dim, &mut rng)?;
+        let model = PolicyModel::new(
+            &mut ps,
+            &f.config,
+            f.obs_dim,
+            f.action_dim,
+            &f.tasks,
+            &mut rng,
+        )?;
         let origin = f.path.display().to_string();
         ps.load_prefix(&f.tensors, "encoder.", &origin)?;
         ps.load_prefix(&f.tensors, "actor.", &origin)?;
@@ -96,9 +103,17 @@ impl CspModel {
         config.seed = seed;
         let mut ps = ParamStore::new(device);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let model = PolicyModel::new(&mut ps, &config, spec.obs_dim, spec.action_dim, &mut rng)?;
+        let tasks = fam.sample_tasks(seed);
+        let model = PolicyModel::new(
+            &mut ps,
+            &config,
+            spec.obs_dim,
+            spec.action_dim,
+            &tasks,
+            &mut rng,
+        )?;
         Self::from_loaded(LoadedPolicy {
-            tasks: fam.sample_tasks(seed),
+            tasks,
             config,
             model,
             iteration: 0,

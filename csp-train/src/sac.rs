@@ -70,8 +70,12 @@ pub struct StepBatch {
     pub next_obs: Tensor,
     /// `[T * B, 1]`, 1 for a true terminal.
     pub terminated: Tensor,
-    /// `[T, C, width]` encoder context (`None` in single-task mode).
+    /// `[T, C, width]` encoder context (`None` in single-task mode and with the oracle context).
     pub context: Option<Tensor>,
+    /// Index of each row's train task.
+    pub tasks: Vec<usize>,
+    /// `[T, L]` z given instead of inferred (the oracle context), set by the caller.
+    pub given_z: Option<Tensor>,
 }
 
 impl StepBatch {
@@ -92,8 +96,10 @@ impl StepBatch {
         let (t, b) = (meta_batch, batch_size);
         let mut batch = crate::replay::Batch::default();
         let mut ctx = Vec::new();
+        let mut tasks = Vec::with_capacity(t);
         for _ in 0..t {
             let i = rng.random_range(0..n_tasks);
+            tasks.push(i);
             buffers.rl[i].sample_into(b, rng, &mut batch)?;
             if let Some(layout) = layout {
                 let mut cb = crate::replay::Batch::default();
@@ -114,6 +120,8 @@ impl StepBatch {
             next_obs: Tensor::from_vec(batch.next_obs, (t, b, n), device)?,
             terminated: Tensor::from_vec(batch.terminated, (t * b, 1), device)?,
             context,
+            tasks,
+            given_z: None,
         })
     }
 }
@@ -128,6 +136,8 @@ pub struct StepParams {
     pub kl_weight: f64,
     pub mask_samples: usize,
     pub grad_clip: f64,
+    /// The actor loss also trains the encoder through z.
+    pub actor_z_grad: bool,
 }
 
 impl StepParams {
@@ -140,6 +150,7 @@ impl StepParams {
             kl_weight: c.kl_weight,
             mask_samples: c.mask_samples,
             grad_clip: c.actor_grad_clip,
+            actor_z_grad: c.actor_z_grad,
         }
     }
 }
@@ -390,6 +401,10 @@ impl Agent {
                 let eps = noise.normal(&[t, enc.latent_dim()])?;
                 (Some(post.sample(&eps)?), Some(post.kl_sum()?))
             }
+            (None, None) if self.model.oracle.is_some() => match &batch.given_z {
+                Some(z) => (Some(z.clone()), None),
+                None => bail!("train step: the oracle context needs the batch's z (given_z)"),
+            },
             (None, None) => (None, None),
             _ => bail!(
                 "train step: context given = {}, encoder present = {}",
@@ -432,13 +447,14 @@ impl Agent {
             },
             crate::actor::Actor::Mlp(_) => MaskMode::Sampled,
         };
+        let z_actor = if p.actor_z_grad { &z } else { &z_d };
         let (fit, out) = join(
             dev,
-            || critic_loss(&self.critic, q_forward, &y, z.is_some()),
+            || critic_loss(&self.critic, q_forward, &y, kl.is_some()),
             || {
                 self.model.actor.sample(
                     &batch.obs,
-                    z_d.as_ref(),
+                    z_actor.as_ref(),
                     mode,
                     noise,
                     true,
@@ -471,18 +487,37 @@ impl Agent {
         let reg = out.reg.expect("tracked forward");
         let surrogate =
             (((&log_pi_mean * p.alpha)? + (&out.actions * d_actions)?.sum_all()?)? + &reg.total)?;
-        let encoder_update = || -> Result<()> {
-            if let (Some(z), Some(kl), Some(opt), Some(dx)) =
-                (&z, &kl, &mut self.opt_encoder, &fit.dx)
-            {
-                let l = z.dim(1)?;
-                let dz = dx.narrow(1, n + a, l)?.reshape((t, b, l))?.sum(1)?;
-                let surrogate = ((z * dz)?.sum_all()? + (kl * p.kl_weight)?)?;
-                opt.step_store(&surrogate.backward()?)?;
-            }
-            Ok(())
+        // The encoder's loss: the critic loss through z (its gradient `dz` from the critics'
+        // backward) plus beta * KL.
+        let encoder_surrogate = || -> Result<Option<Tensor>> {
+            let (Some(z), Some(kl), Some(dx)) = (&z, &kl, &fit.dx) else {
+                return Ok(None);
+            };
+            let l = z.dim(1)?;
+            let dz = dx.narrow(1, n + a, l)?.reshape((t, b, l))?.sum(1)?;
+            Ok(Some(((z * dz)?.sum_all()? + (kl * p.kl_weight)?)?))
         };
-        let (grads, ()) = join(dev, || Ok(surrogate.backward()?), encoder_update)?;
+        let grads = if p.actor_z_grad {
+            // The actor's graph reaches the encoder through z: one backward pass of both
+            // losses, each optimizer taking its own parameters' gradients from it.
+            let both = match encoder_surrogate()? {
+                Some(e) => (&surrogate + e)?,
+                None => surrogate.clone(),
+            };
+            let grads = both.backward()?;
+            if let Some(opt) = &mut self.opt_encoder {
+                opt.step_store(&grads)?;
+            }
+            grads
+        } else {
+            let encoder_update = || -> Result<()> {
+                if let (Some(s), Some(opt)) = (encoder_surrogate()?, &mut self.opt_encoder) {
+                    opt.step_store(&s.backward()?)?;
+                }
+                Ok(())
+            };
+            join(dev, || Ok(surrogate.backward()?), encoder_update)?.0
+        };
         lap(timer, "actor backward | encoder backward+adam");
         let mut actor_grads: Vec<Option<Tensor>> = self
             .opt_actor

@@ -43,6 +43,10 @@ const STREAM_SAMPLE: u64 = 2;
 const STREAM_NOISE: u64 = 3;
 /// Evaluation of iteration `t` uses stream `STREAM_EVAL + 2t` (train tasks) and `+ 1` (test).
 const STREAM_EVAL: u64 = 1000;
+/// The context columns of iteration `t` (z of the train tasks) use stream `STREAM_CONTEXT + t`.
+const STREAM_CONTEXT: u64 = 100_000;
+/// Contexts drawn per train task for the context columns of `metrics.csv`.
+const CONTEXT_DRAWS: usize = 4;
 
 fn stream(seed: u64, id: u64) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
@@ -124,6 +128,8 @@ pub struct Trainer {
     state: RunState,
     metrics: Metrics,
     device: Device,
+    /// The train tasks' parameter space (`None` with a single task).
+    task_space: Option<crate::task_space::TaskSpace>,
     /// Show a progress bar (when stderr is a terminal).
     pub progress: bool,
     /// Print one line per iteration.
@@ -172,9 +178,10 @@ impl Trainer {
         let device = device(&cfg.device)?;
         let spec = family.spec();
         let tasks = task_set(&cfg, family.as_ref())?;
+        let task_space = crate::task_space::TaskSpace::fit(&tasks.train).ok();
         let env = family.make_env()?;
         let mut rng_init = stream(cfg.seed, STREAM_INIT);
-        let agent = Agent::new(&cfg, &spec, &device, &mut rng_init)?;
+        let agent = Agent::new(&cfg, &spec, &tasks, &device, &mut rng_init)?;
         let buffers = TaskBuffers::new(
             tasks.train.len(),
             spec.obs_dim,
@@ -204,6 +211,7 @@ impl Trainer {
             agent,
             buffers,
             device,
+            task_space,
             progress: true,
             verbose: true,
         })
@@ -342,6 +350,7 @@ impl Trainer {
             return Ok(Collected::default());
         }
         self.env.set_task(&self.tasks.train[task])?;
+        let oracle_z = self.agent.model.oracle_z(&self.tasks.train[task])?;
         collect(
             &self.agent.model,
             self.env.as_mut(),
@@ -351,6 +360,7 @@ impl Trainer {
             source,
             to_encoder,
             self.cfg.context_size,
+            oracle_z.as_deref(),
             &mut self.rng_collect,
         )
     }
@@ -467,6 +477,15 @@ impl Trainer {
         }
         row.set("temperature", sched.temperature);
         row.set("l0_target", sched.l0_target);
+        if train_eval.is_some() {
+            let (ratio, r2) = self.context_columns(it)?;
+            if let Some(v) = ratio {
+                row.set("z_between_within", v);
+            }
+            if let Some(v) = r2 {
+                row.set("z_probe_r2", v);
+            }
+        }
         if let (Some(tr), Some(te)) = (&train_eval, &test_eval) {
             row.set("train_return", tr.mean_return);
             row.set("test_return", te.mean_return);
@@ -505,6 +524,48 @@ impl Trainer {
         Ok(row)
     }
 
+    /// How much z tells the train tasks apart, from [`CONTEXT_DRAWS`] contexts of each train
+    /// task's encoder buffer (drawn as the gradient steps draw them, from a stream of their
+    /// own): between-task over within-task variance of the posterior mean, and the linear
+    /// probe's R^2 from the mean z of each task to its parameters. `None` without an encoder.
+    pub fn context_columns(&self, iteration: usize) -> Result<(Option<f64>, Option<f64>)> {
+        let (Some(enc), Some(space)) = (&self.agent.model.encoder, &self.task_space) else {
+            return Ok((None, None));
+        };
+        let mut rng = stream(self.cfg.seed, STREAM_CONTEXT + iteration as u64);
+        let mut groups = Vec::new();
+        let mut points = Vec::new();
+        for (buf, task) in self.buffers.enc.iter().zip(&self.tasks.train) {
+            if buf.is_empty() {
+                continue;
+            }
+            let mut draws = Vec::with_capacity(CONTEXT_DRAWS);
+            for _ in 0..CONTEXT_DRAWS {
+                let rows = crate::collect::sample_context(
+                    buf,
+                    self.cfg.context_size,
+                    enc.layout(),
+                    &mut rng,
+                )?;
+                draws.push(self.agent.model.posterior(&rows)?.0);
+            }
+            groups.push(draws);
+            points.push(space.point(task)?);
+        }
+        let means: Vec<Vec<f32>> = groups
+            .iter()
+            .map(|g| {
+                (0..g[0].len())
+                    .map(|d| g.iter().map(|z| z[d]).sum::<f32>() / g.len() as f32)
+                    .collect()
+            })
+            .collect();
+        Ok((
+            crate::diagnostics::variance_ratio(&groups),
+            crate::diagnostics::probe_r2(&means, &points, crate::diagnostics::PROBE_FOLDS),
+        ))
+    }
+
     /// The deployed policy on the test tasks (`test`) or the first train tasks.
     pub fn evaluate_set(&self, iteration: usize, test: bool) -> Result<EvalSummary> {
         let tasks: Vec<Task> = if test {
@@ -531,10 +592,11 @@ impl Trainer {
         )
     }
 
-    /// A meta-batch: task indices, RL batches and contexts from the sampling stream.
+    /// A meta-batch: task indices, RL batches and contexts from the sampling stream (with the
+    /// oracle context, each task's z instead of a context).
     fn sample_batch(&mut self) -> Result<StepBatch> {
         let layout = self.agent.model.encoder.as_ref().map(|e| e.layout());
-        StepBatch::sample(
+        let mut batch = StepBatch::sample(
             &self.buffers,
             self.cfg.meta_batch,
             self.cfg.batch_size,
@@ -542,7 +604,18 @@ impl Trainer {
             layout,
             &mut self.rng_sample,
             &self.device,
-        )
+        )?;
+        if let Some(space) = &self.agent.model.oracle {
+            let z: Vec<f32> = batch
+                .tasks
+                .iter()
+                .map(|&i| space.z(&self.tasks.train[i]))
+                .collect::<Result<Vec<_>>>()?
+                .concat();
+            let shape = (batch.tasks.len(), space.dim());
+            batch.given_z = Some(candle_core::Tensor::from_vec(z, shape, &self.device)?);
+        }
+        Ok(batch)
     }
 
     /// Writes the current model as the selected one (`state.best`).

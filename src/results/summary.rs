@@ -14,6 +14,10 @@
 //!   A refused export is recorded with its reason, not hidden. The verified JSON and Rust of
 //!   each task are written to `export/task-NN.{json,rs}` for the inference benchmark.
 //!
+//! * **Context** (every contextual run): the context ablation of `csp-train evaluate
+//!   --context-ablation` on the test tasks (own, farthest train task's, shuffled and prior z),
+//!   with its path sets, coefficient spread and linear probe.
+//!
 //! A summary is current when it names the run's newest checkpoint and was made with the same
 //! options; otherwise it is recomputed.
 
@@ -25,6 +29,7 @@ use csp_export::export::{ExportOptions, export_task};
 use csp_export::print::rust::RustOptions;
 use csp_export::print::{self, Format};
 use csp_export::stats::pearl_actor_flops;
+use csp_train::ablation::{ContextAblation, context_ablation};
 use csp_train::config::{PolicyKind, Setting};
 use csp_train::evaluate::{evaluate_tasks, random_policy_return};
 use csp_train::fsutil::write_atomic;
@@ -141,6 +146,10 @@ pub struct RunSummary {
     pub exports: Vec<TaskExport>,
     /// FLOPs of one forward pass of PEARL's actor at this family's sizes (csp-export's count).
     pub pearl_actor_flops: usize,
+    /// The context ablation on the test tasks (`csp-train evaluate --context-ablation`);
+    /// absent in records summarised before it existed.
+    #[serde(default)]
+    pub context: Option<ContextAblation>,
 }
 
 impl RunSummary {
@@ -203,8 +212,11 @@ pub fn summary(run: &Run, opts: &SummaryOptions, cached_only: bool) -> Result<(R
     }
     if path.is_file() {
         let old = RunSummary::load(&path);
+        // A run directory's summary from before the context ablation is recomputed to add it
+        // (a record's cannot be: it has no model).
         if let Ok(s) = &old
             && s.is_current(run, opts)
+            && (s.context.is_some() || s.latent_dim == 0)
         {
             return Ok((s.clone(), false));
         }
@@ -268,7 +280,23 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
     let env_steps = last.and_then(|r| r.get("env_steps")).unwrap_or(f64::NAN);
     let wall_s = last.and_then(|r| r.get("wall_s")).unwrap_or(f64::NAN);
 
-    let latent_dim = p.config.effective_latent();
+    let latent_dim = p.model.latent_dim;
+    let context = if p.model.is_contextual() {
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.eval_seed.wrapping_add(2));
+        Some(
+            context_ablation(
+                &p.model,
+                family.as_ref(),
+                &p.tasks,
+                opts.runs_per_task,
+                p.config.eval_prior_trajectories,
+                &mut rng,
+            )
+            .context("the context ablation")?,
+        )
+    } else {
+        None
+    };
     let exports = match p.config.policy {
         PolicyKind::Symbolic => export_all(&run.dir, opts.export_seed)?,
         PolicyKind::Mlp => Vec::new(),
@@ -295,6 +323,7 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
         random_test_return,
         exports,
         pearl_actor_flops: pearl_actor_flops(spec.obs_dim, latent_dim, spec.action_dim),
+        context,
     })
 }
 

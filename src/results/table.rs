@@ -72,6 +72,14 @@ pub struct MethodRow {
     /// Training wall-clock per run, seconds.
     pub wall_s: Option<Stat>,
     pub env_steps: Option<Stat>,
+    /// Seeds with a context ablation, and its figures over them: own - far, own - shuffled
+    /// and own - prior test return, distinct path sets over the test tasks, probe R^2.
+    pub context_seeds: usize,
+    pub own_minus_far: Option<Stat>,
+    pub own_minus_shuffled: Option<Stat>,
+    pub own_minus_prior: Option<Stat>,
+    pub path_sets: Option<Stat>,
+    pub probe_r2: Option<Stat>,
 }
 
 impl MethodRow {
@@ -99,6 +107,16 @@ impl MethodRow {
                 .sum(),
             wall_s: col(&|r| Some(r.wall_s)),
             env_steps: col(&|r| Some(r.env_steps)),
+            context_seeds: runs.iter().filter(|r| r.context.is_some()).count(),
+            own_minus_far: col(&|r| r.context.as_ref().map(|c| c.own_minus_far.mean)),
+            own_minus_shuffled: col(&|r| r.context.as_ref().map(|c| c.own_minus_shuffled.mean)),
+            own_minus_prior: col(&|r| r.context.as_ref().map(|c| c.own_minus_prior.mean)),
+            path_sets: col(&|r| {
+                r.context
+                    .as_ref()
+                    .and_then(|c| c.path_sets.map(|p| p as f64))
+            }),
+            probe_r2: col(&|r| r.context.as_ref().and_then(|c| c.probe_r2)),
         }
     }
 }
@@ -305,6 +323,32 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
             wall(&r.pearl)
         );
     }
+    let _ = writeln!(
+        s,
+        "\n### Does the context choose the policy? (test tasks, mean ± std over seeds)\n\n\
+         own: the protocol's z; far: the z of the train task farthest in task-parameter space; \
+         shuffled: another test task's z; prior: z = 0 (`csp-train evaluate --context-ablation`).\n\n\
+         | family | method | seeds | own - far | own - shuffled | own - prior | path sets | probe R^2 |\n\
+         |---|---|---|---|---|---|---|---|"
+    );
+    for r in rows {
+        for (name, m) in [("CSP", &r.csp), ("PEARL", &r.pearl)] {
+            let Some(m) = m else { continue };
+            let _ = writeln!(
+                s,
+                "| {} ({}) | {name} | {} of {} | {} | {} | {} | {} | {} |",
+                r.family,
+                setting_name(r.setting),
+                m.context_seeds,
+                m.seeds.len(),
+                show(m.own_minus_far, 1),
+                show(m.own_minus_shuffled, 1),
+                show(m.own_minus_prior, 1),
+                show(m.path_sets, 1),
+                show(m.probe_r2, 2),
+            );
+        }
+    }
     s
 }
 
@@ -339,6 +383,17 @@ pub const CSV_COLUMNS: &[&str] = &[
     "pearl_candle_2threads_ns",
     "csp_wall_s",
     "pearl_wall_s",
+    "csp_context_seeds",
+    "csp_own_minus_far",
+    "csp_own_minus_shuffled",
+    "csp_own_minus_prior",
+    "csp_path_sets",
+    "csp_probe_r2",
+    "pearl_context_seeds",
+    "pearl_own_minus_far",
+    "pearl_own_minus_shuffled",
+    "pearl_own_minus_prior",
+    "pearl_probe_r2",
 ];
 
 /// The CSV: one row per family and setting, empty cells where nothing was measured.
@@ -381,6 +436,22 @@ pub fn csv(rows: &[FamilyRow]) -> String {
         }
         cells.push(num(r.csp.as_ref().and_then(|m| m.wall_s).map(|s| s.mean)));
         cells.push(num(r.pearl.as_ref().and_then(|m| m.wall_s).map(|s| s.mean)));
+        let mean = |m: &Option<MethodRow>, f: fn(&MethodRow) -> Option<Stat>| {
+            num(m.as_ref().and_then(f).map(|s| s.mean))
+        };
+        for (m, symbolic) in [(&r.csp, true), (&r.pearl, false)] {
+            cells.push(
+                m.as_ref()
+                    .map_or(String::new(), |m| m.context_seeds.to_string()),
+            );
+            cells.push(mean(m, |m| m.own_minus_far));
+            cells.push(mean(m, |m| m.own_minus_shuffled));
+            cells.push(mean(m, |m| m.own_minus_prior));
+            if symbolic {
+                cells.push(mean(m, |m| m.path_sets));
+            }
+            cells.push(mean(m, |m| m.probe_r2));
+        }
         debug_assert_eq!(cells.len(), CSV_COLUMNS.len());
         s.push_str(&cells.join(","));
         s.push('\n');
@@ -437,6 +508,7 @@ mod tests {
             random_test_return: 20.0,
             exports,
             pearl_actor_flops: 365_000,
+            context: None,
         }
     }
 

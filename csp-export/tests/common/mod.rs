@@ -63,11 +63,12 @@ pub fn sparse_checkpoint(dir: &Path, family: &str, seed: u64, paths: Option<&[us
     std::fs::create_dir_all(dir).unwrap();
     let mut cfg = family_defaults(family, Setting::Cpu).unwrap();
     cfg.seed = seed;
-    let spec = csp_envs::family(family).unwrap().spec();
+    let fam = csp_envs::family(family).unwrap();
+    let spec = fam.spec();
     let (n, a) = (spec.obs_dim, spec.action_dim);
     let mut ps = ParamStore::new(&Device::Cpu);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let model = PolicyModel::new(&mut ps, &cfg, n, a, &mut rng).unwrap();
+    let model = PolicyModel::new(&mut ps, &cfg, n, a, &fam.sample_tasks(seed), &mut rng).unwrap();
     let n_weights = model.arch().unwrap().n_weights();
     let mut host = ps.to_host("").unwrap();
     if let Some(paths) = paths {

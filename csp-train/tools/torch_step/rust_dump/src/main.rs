@@ -70,7 +70,7 @@ fn dump(case: &str, family: &str, obs: usize, act: usize, steps: usize, out: &Pa
     let cfg = family_defaults(family, Setting::Paper)?;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut agent = Agent::new(&cfg, &spec(obs, act), &dev, &mut rng)?;
+    let mut agent = Agent::new(&cfg, &spec(obs, act), &csp_envs::TaskSet { train: Vec::new(), test: Vec::new() }, &dev, &mut rng)?;
     let buffers = random_buffers(cfg.meta_batch.max(10), obs, act, &mut rng);
     let layout = agent.model.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(&cfg);

@@ -1,0 +1,195 @@
+//! Does the context choose the policy? The ablation and the context columns of `metrics.csv`
+//! on a family where it must: two kinds of task whose best actions have opposite signs, told
+//! apart only by the rewards in the context.
+
+use csp_envs::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily, TaskSet};
+use csp_train::ablation::context_ablation;
+use csp_train::config::{ContextSource, Setting, TrainConfig, family_defaults};
+use csp_train::trainer::Trainer;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Reward `sign * (a + 0.5)` per step for 10 steps: the observation is always 0, so only z can
+/// tell the policy which way to push (best return +15 or +5, the wrong sign's 20 less), and
+/// every reward tells the encoder the sign, whatever the action. With `inert`, the reward is
+/// `a + 0.5` whatever the sign: the tasks differ in a parameter nothing can observe.
+struct SignFamily {
+    inert: bool,
+}
+
+struct SignEnv {
+    spec: EnvSpec,
+    sign: f64,
+    inert: bool,
+    steps: usize,
+}
+
+fn sign_spec() -> EnvSpec {
+    EnvSpec {
+        name: "sign",
+        obs_dim: 1,
+        action_dim: 1,
+        obs_names: vec!["x".into()],
+        obs_latex: vec!["x".into()],
+        obs_low: vec![-1.0],
+        obs_high: vec![1.0],
+        action_low: vec![-1.0],
+        action_high: vec![1.0],
+        horizon: 10,
+    }
+}
+
+impl Env for SignEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    fn set_task(&mut self, task: &Task) -> Result<(), EnvError> {
+        self.sign = task.0["sign"].as_f64().unwrap();
+        Ok(())
+    }
+    fn reset(&mut self, _seed: u64, obs: &mut [f64]) {
+        self.steps = 0;
+        obs[0] = 0.0;
+    }
+    fn step(&mut self, action: &[f64], obs: &mut [f64]) -> StepResult {
+        self.steps += 1;
+        obs[0] = 0.0;
+        StepResult {
+            reward: if self.inert { 1.0 } else { self.sign } * (action[0].clamp(-1.0, 1.0) + 0.5),
+            terminated: false,
+            truncated: self.steps >= 10,
+        }
+    }
+    fn scene(&self) -> csp_envs::scene::Scene {
+        csp_envs::scene::Scene {
+            shapes: vec![],
+            view: [0.0, 0.0, 1.0, 1.0],
+            background: [255, 255, 255],
+        }
+    }
+}
+
+impl TaskFamily for SignFamily {
+    fn name(&self) -> &'static str {
+        "sign"
+    }
+    fn spec(&self) -> EnvSpec {
+        sign_spec()
+    }
+    fn make_env(&self) -> Result<Box<dyn Env>, EnvError> {
+        Ok(Box::new(SignEnv {
+            spec: sign_spec(),
+            sign: 1.0,
+            inert: self.inert,
+            steps: 0,
+        }))
+    }
+    fn sample_tasks(&self, _seed: u64) -> TaskSet {
+        let tasks = |n: usize| -> Vec<Task> {
+            (0..n)
+                .map(|i| {
+                    let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    serde_json::from_value(serde_json::json!({ "sign": sign })).unwrap()
+                })
+                .collect()
+        };
+        TaskSet {
+            train: tasks(20),
+            test: tasks(4),
+        }
+    }
+}
+
+fn sign_config() -> TrainConfig {
+    let mut c = family_defaults("cartpole-fl-ood", Setting::Cpu)
+        .unwrap()
+        .shrunk_for_tests();
+    c.env = "sign".into();
+    c.discount = 0.9;
+    c.iterations = 8;
+    c.train_steps_per_iteration = 100;
+    c.learning_rate = 0.003;
+    c.schedule_iterations = 4;
+    c.l0_target_ratio = 0.05;
+    c.eval_train_tasks = 10;
+    c
+}
+
+fn train(c: TrainConfig, family: SignFamily) -> (tempfile::TempDir, Trainer) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut t = Trainer::create_with_family(c, dir.path(), Box::new(family)).unwrap();
+    t.progress = false;
+    t.verbose = false;
+    t.run().unwrap();
+    (dir, t)
+}
+
+fn ablate(t: &Trainer) -> csp_train::ablation::ContextAblation {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let family = SignFamily { inert: false };
+    context_ablation(&t.agent.model, &family, t.tasks(), 2, 2, &mut rng).unwrap()
+}
+
+#[test]
+fn own_context_beats_the_far_tasks_context_when_the_best_actions_differ_in_sign() {
+    let (_dir, t) = train(sign_config(), SignFamily { inert: false });
+    let r = ablate(&t);
+    eprintln!("{}", r.report());
+    // Own z: the right sign (return near 10 on average); far z: the other sign's task (near
+    // -10).
+    assert!(r.mean[0] > 7.0, "own-context return {}", r.mean[0]);
+    assert!(
+        r.own_minus_far.mean > 10.0,
+        "own - far {:?}",
+        r.own_minus_far
+    );
+    // Neighbouring test tasks alternate in sign, so the shuffled z is always the wrong one.
+    assert!(
+        r.own_minus_shuffled.mean > 10.0,
+        "{:?}",
+        r.own_minus_shuffled
+    );
+    // z tells the two kinds of task apart, in training too.
+    assert!(r.probe_r2.unwrap() > 0.8, "probe {:?}", r.probe_r2);
+    let last = t.metrics().rows.last().unwrap();
+    assert!(last.get("z_probe_r2").unwrap() > 0.8, "{:?}", last);
+    assert!(last.get("z_between_within").unwrap() > 10.0, "{:?}", last);
+}
+
+#[test]
+fn a_collapsed_encoder_reads_as_a_probe_r2_near_zero() {
+    // The task parameter changes nothing: whatever the encoder does with the context, z
+    // cannot carry the task, and the probe must say so.
+    let mut c = sign_config();
+    c.iterations = 3;
+    let (_dir, t) = train(c, SignFamily { inert: true });
+    for row in &t.metrics().rows {
+        let r2 = row.get("z_probe_r2").unwrap();
+        let ratio = row.get("z_between_within").unwrap();
+        eprintln!("probe R^2 {r2:.3}, between/within {ratio:.3}");
+        assert!(r2 < 0.2, "probe R^2 of a collapsed encoder: {r2}");
+    }
+}
+
+#[test]
+fn the_oracle_context_gives_z_from_the_task_and_trains() {
+    let mut c = sign_config();
+    c.context = ContextSource::Oracle;
+    let (_dir, t) = train(c, SignFamily { inert: false });
+    let model = &t.agent.model;
+    assert!(model.encoder.is_none());
+    assert_eq!(model.latent_dim, 1);
+    assert_eq!(
+        model.oracle_z(&t.tasks().train[0]).unwrap(),
+        Some(vec![1.0])
+    );
+    assert_eq!(
+        model.oracle_z(&t.tasks().train[1]).unwrap(),
+        Some(vec![-1.0])
+    );
+    let r = ablate(&t);
+    eprintln!("{}", r.report());
+    assert!(r.own_minus_far.mean > 10.0, "{:?}", r.own_minus_far);
+    // No encoder, no context columns.
+    assert_eq!(t.metrics().rows.last().unwrap().get("z_probe_r2"), None);
+}
