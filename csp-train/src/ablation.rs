@@ -27,6 +27,10 @@ use csp_envs::{TaskFamily, TaskSet};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// A selector score (`logit p`) beyond this magnitude is saturated: `p` within 0.0025 of 0
+/// or 1, where the selector's range hinge (bound 6) starts to pull.
+pub const SATURATED_SCORE: f32 = 6.0;
+
 /// The four choices of z, in report order.
 pub const CONDITIONS: [&str; 4] = ["own", "far", "shuffled", "prior"];
 
@@ -70,6 +74,10 @@ pub struct ContextAblation {
     pub path_sets: Option<usize>,
     /// Median relative spread over test tasks of the coefficients every task keeps.
     pub coefficient_spread: Option<f64>,
+    /// Fraction of the selector's scores beyond [`SATURATED_SCORE`] in magnitude (mean over
+    /// test tasks): a saturated score gives every task the same decision on that path.
+    #[serde(default)]
+    pub saturated_scores: Option<f64>,
     /// Cross-validated linear-probe R^2 from the train tasks' z to their parameters.
     pub probe_r2: Option<f64>,
     /// Mean over z's dimensions of the standard deviation of own z across test tasks.
@@ -139,10 +147,10 @@ pub fn context_ablation(
         env.set_task(task)?;
         for (c, slot) in per_task.iter_mut().enumerate().skip(1) {
             let mut sum = 0.0;
-            for r in 0..runs {
+            for shuffled in &z_own[(k + 1) % n] {
                 let z: &[f32] = match c {
                     1 => &z_train[far_task[k]],
-                    2 => &z_own[(k + 1) % n][r],
+                    2 => shuffled,
                     _ => &zero,
                 };
                 sum += deployed_return(model, env.as_mut(), Some(z), rng)?.0;
@@ -152,14 +160,19 @@ pub fn context_ablation(
     }
 
     let z: Vec<Vec<f32>> = z_own.iter().map(|zs| zs[0].clone()).collect();
-    let (path_sets, coefficient_spread) = match model.arch() {
+    let (path_sets, coefficient_spread, saturated_scores) = match model.arch() {
         Some(_) => {
             let (mut weights, mut masks) = (Vec::new(), Vec::new());
+            let (mut saturated, mut scores) = (0usize, 0usize);
             for zk in &z {
                 let HostActor::Symbolic { actions, .. } = model.host_actor(Some(zk))? else {
                     unreachable!("a symbolic architecture has a symbolic actor")
                 };
                 weights.push(actions.iter().flat_map(|a| a.weights.clone()).collect());
+                for p in actions.iter().flat_map(|a| &a.probs) {
+                    saturated += ((p / (1.0 - p)).ln().abs() > SATURATED_SCORE) as usize;
+                    scores += 1;
+                }
                 masks.push(
                     actions
                         .iter()
@@ -170,9 +183,10 @@ pub fn context_ablation(
             (
                 Some(distinct_path_sets(&masks)),
                 coefficient_spread(&weights, &masks),
+                Some(saturated as f64 / scores.max(1) as f64),
             )
         }
-        None => (None, None),
+        None => (None, None, None),
     };
     let mean = per_task
         .clone()
@@ -187,6 +201,7 @@ pub fn context_ablation(
         far_task,
         path_sets,
         coefficient_spread,
+        saturated_scores,
         probe_r2: probe,
         z_sd_across_tasks: z_sd(&z),
         z,
@@ -236,9 +251,11 @@ impl ContextAblation {
         );
         let opt = |v: Option<f64>, p: usize| v.map_or("-".into(), |x| format!("{x:.p$}"));
         s += &format!(
-            "  path sets {}, coefficient spread {}, probe R^2 (train tasks) {}, sd of z across test tasks {:.4}\n",
+            "  path sets {}, coefficient spread {}, saturated scores {}, probe R^2 (train tasks) {}, sd of z across test tasks {:.4}\n",
             self.path_sets.map_or("-".into(), |v| v.to_string()),
             self.coefficient_spread
+                .map_or("-".into(), |v| format!("{:.1} %", 100.0 * v)),
+            self.saturated_scores
                 .map_or("-".into(), |v| format!("{:.1} %", 100.0 * v)),
             opt(self.probe_r2, 3),
             self.z_sd_across_tasks

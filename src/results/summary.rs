@@ -14,9 +14,10 @@
 //!   A refused export is recorded with its reason, not hidden. The verified JSON and Rust of
 //!   each task are written to `export/task-NN.{json,rs}` for the inference benchmark.
 //!
-//! * **Context** (every contextual run): the context ablation of `csp-train evaluate
-//!   --context-ablation` on the test tasks (own, farthest train task's, shuffled and prior z),
-//!   with its path sets, coefficient spread and linear probe.
+//! * **Context** (every contextual run): the context ablation on the test tasks (own,
+//!   farthest train task's, shuffled and prior z), with its path sets, coefficient spread and
+//!   linear probe: exactly what `csp-train evaluate --run RUN --context-ablation --runs N
+//!   --seed S` prints.
 //!
 //! A summary is current when it names the run's newest checkpoint and was made with the same
 //! options; otherwise it is recomputed.
@@ -282,7 +283,8 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
 
     let latent_dim = p.model.latent_dim;
     let context = if p.model.is_contextual() {
-        let mut rng = ChaCha8Rng::seed_from_u64(opts.eval_seed.wrapping_add(2));
+        // Seeded like `csp-train evaluate --context-ablation --seed S`: the same figures.
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.eval_seed);
         Some(
             context_ablation(
                 &p.model,

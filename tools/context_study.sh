@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# The context study: trains variants of one family and seed (CPU setting) into
+# runs/context/<family>/<variant>/seed<S>, then runs the context ablation on each
+# (`csp-train evaluate --context-ablation`, 5 runs per task and condition, seed 12345), writing
+# ablation.json beside each run and printing its report. A finished run is not trained again
+# and an unfinished one is resumed, so the script can be stopped and started again.
+#
+#   tools/context_study.sh lunarlander-params 0                  # every variant below
+#   VARIANTS="encoder oracle" tools/context_study.sh cheetah-vel-ood 1
+#   JOBS=2 tools/context_study.sh lunarlander-params 0           # two runs side by side
+#
+# Variants (flags added to the family's CPU setting):
+#   encoder   the method as trained by default (z from PEARL's encoder, detached for the actor)
+#   oracle    --context oracle: z is the task's standardised true parameters, no encoder
+#   zgrad     --actor-z-grad: the actor loss also trains the encoder through z
+#   mlp       --policy mlp: PEARL's neural actor (reads z as an input)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+family=${1:?usage: tools/context_study.sh FAMILY SEED}
+seed=${2:?usage: tools/context_study.sh FAMILY SEED}
+VARIANTS=${VARIANTS:-"encoder oracle zgrad"}
+ROOT=${ROOT:-runs/context}
+JOBS=${JOBS:-1}
+
+flags() {
+    case $1 in
+        encoder) echo "" ;;
+        oracle) echo "--context oracle" ;;
+        zgrad) echo "--actor-z-grad" ;;
+        mlp) echo "--policy mlp" ;;
+        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp)" >&2; exit 2 ;;
+    esac
+}
+
+cargo xtask mujoco
+cargo build --release -p csp-train --features mujoco
+bin=target/release/csp-train
+
+train() {
+    local dir=$ROOT/$family/$1/seed$seed
+    if [ -f "$dir/config.toml" ]; then
+        RAYON_NUM_THREADS=1 "$bin" resume --run "$dir" --quiet
+    else
+        mkdir -p "$(dirname "$dir")"
+        # shellcheck disable=SC2046
+        RAYON_NUM_THREADS=1 "$bin" train --env "$family" --seed "$seed" $(flags "$1") \
+            --out "$dir" --quiet
+    fi
+}
+
+running=0
+for v in $VARIANTS; do
+    flags "$v" >/dev/null
+    mkdir -p "$ROOT/logs"
+    train "$v" > "$ROOT/logs/$family-$v-seed$seed.log" 2>&1 &
+    running=$((running + 1))
+    if [ "$running" -ge "$JOBS" ]; then
+        wait -n
+        running=$((running - 1))
+    fi
+done
+wait
+
+for v in $VARIANTS; do
+    dir=$ROOT/$family/$v/seed$seed
+    echo "== $dir"
+    "$bin" evaluate --run "$dir" --context-ablation --runs 5 --seed 12345 \
+        --json "$dir/ablation.json"
+done
