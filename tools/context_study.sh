@@ -65,5 +65,5 @@ for v in $VARIANTS; do
     dir=$ROOT/$family/$v/seed$seed
     echo "== $dir"
     "$bin" evaluate --run "$dir" --context-ablation --runs 5 --seed 12345 \
-        --json "$dir/ablation.json"
+        --json "$dir/ablation.json" --plot "$dir/ablation.png"
 done

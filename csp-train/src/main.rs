@@ -101,6 +101,9 @@ struct EvaluateArgs {
     /// the formula?). `--json` writes every figure.
     #[arg(long)]
     context_ablation: bool,
+    /// With --context-ablation: also draw its returns per test task into this PNG file.
+    #[arg(long, requires = "context_ablation")]
+    plot: Option<PathBuf>,
     #[arg(long, default_value = "cpu")]
     device: String,
 }
@@ -256,6 +259,10 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
             p.tasks.test.len()
         );
         print!("{}", r.report());
+        if let Some(path) = &a.plot {
+            let title = format!("{}: context ablation", p.config.env);
+            csp_train::plots::ablation_chart(path, &title, &r)?;
+        }
         if let Some(path) = a.json {
             csp_train::fsutil::write_atomic(&path, serde_json::to_string_pretty(&r)?.as_bytes())?;
         }

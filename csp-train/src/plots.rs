@@ -6,7 +6,11 @@
 //! * `l0.png`: the expected L0 norm ratio of the masks and its scheduled target against
 //!   iterations (the appendix's Figure 2);
 //! * `penalty.png`: the operator penalty L_penalty (the appendix's Figure 1);
-//! * `losses.png`: critic loss, actor loss and KL.
+//! * `losses.png`: critic loss, actor loss and KL;
+//! * `context.png`: the linear probe's R^2 from z to the train tasks' parameters (runs with an
+//!   encoder);
+//!
+//! and [`ablation_chart`], the context ablation's returns per test task.
 //!
 //! Text is drawn with DejaVu Sans, embedded from `assets/` (plotters' `ab_glyph` backend needs
 //! a TrueType font; its license is in `assets/DejaVuSans-LICENSE.txt`).
@@ -210,6 +214,53 @@ pub fn write_all(dir: &Path, m: &Metrics, title: &str) -> Result<()> {
                 color: GREEN_,
             },
         ],
+    )?;
+    line_chart(
+        &dir.join("context.png"),
+        &format!("{title}: how much z tells the train tasks apart"),
+        "iteration",
+        "cross-validated R^2",
+        &[Series {
+            label: "linear probe z -> task parameters",
+            points: m.series("iteration", "z_probe_r2"),
+            color: BLUE_,
+        }],
+    )
+}
+
+/// The context ablation's mean return per test task under each choice of z.
+pub fn ablation_chart(
+    path: &Path,
+    title: &str,
+    a: &crate::ablation::ContextAblation,
+) -> Result<()> {
+    let colors = [RED_, BLUE_, GREEN_, ORANGE_];
+    let labels = [
+        "own z",
+        "far train task's z",
+        "next test task's z",
+        "prior mean z = 0",
+    ];
+    let series: Vec<Series> = a
+        .per_task
+        .iter()
+        .zip(colors.into_iter().zip(labels))
+        .map(|(returns, (color, label))| Series {
+            label,
+            points: returns
+                .iter()
+                .enumerate()
+                .map(|(k, &r)| (k as f64, r))
+                .collect(),
+            color,
+        })
+        .collect();
+    line_chart(
+        path,
+        title,
+        "test task",
+        "return of the deployed policy",
+        &series,
     )
 }
 

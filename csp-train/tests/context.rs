@@ -193,3 +193,31 @@ fn the_oracle_context_gives_z_from_the_task_and_trains() {
     // No encoder, no context columns.
     assert_eq!(t.metrics().rows.last().unwrap().get("z_probe_r2"), None);
 }
+
+#[test]
+fn actor_z_grad_sends_the_actor_loss_into_the_encoder() {
+    let encoder_after = |actor_z_grad: bool| {
+        let mut c = sign_config();
+        c.iterations = 1;
+        c.train_steps_per_iteration = 5;
+        c.actor_z_grad = actor_z_grad;
+        let (_dir, t) = train(c, SignFamily { inert: false });
+        let host = t.agent.ps.to_host("encoder.").unwrap();
+        let names: Vec<String> = host.names().cloned().collect();
+        names
+            .iter()
+            .flat_map(|n| host.get(n).unwrap().1.to_vec())
+            .collect::<Vec<f32>>()
+    };
+    // Same seed, same data: only the encoder's gradient differs.
+    assert_ne!(encoder_after(true), encoder_after(false));
+    let mut c = sign_config();
+    c.context = ContextSource::Oracle;
+    c.actor_z_grad = true;
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("actor_z_grad"), "{e}");
+    let mut c = sign_config();
+    c.context = ContextSource::Oracle;
+    c.single_task = true;
+    assert!(c.validate().unwrap_err().to_string().contains("oracle"));
+}
