@@ -524,7 +524,7 @@ impl Trainer {
         Ok(row)
     }
 
-    /// How much z tells the train tasks apart, from [`CONTEXT_DRAWS`] contexts of each train
+    /// How much z tells the train tasks apart, from four contexts (`CONTEXT_DRAWS`) of each train
     /// task's encoder buffer (drawn as the gradient steps draw them, from a stream of their
     /// own): between-task over within-task variance of the posterior mean, and the linear
     /// probe's R^2 from the mean z of each task to its parameters. `None` without an encoder.
