@@ -1,6 +1,6 @@
 //! # csp-envs
 //!
-//! The six meta-RL task families of CSP (`../shared/spec/environments.md`), behind one
+//! The six meta-RL task families of CSP, behind one
 //! [`Env`] trait and one registry ([`family`], [`FAMILY_NAMES`]).
 //!
 //! A *family* is a distribution over tasks (force magnitude and pole length, gravity, dynamics

@@ -1,6 +1,6 @@
 //! # csp-train
 //!
-//! Trains contextual symbolic policies (CSP, `../shared/spec/csp-algorithm.md`) with candle:
+//! Trains contextual symbolic policies (CSP) with candle:
 //! a PEARL-style context encoder infers a task variable z from a few transitions; a parameter
 //! generator and a path selector turn z into the weights and the active paths of a small
 //! symbolic network, one per action dimension, which is the policy's mean; soft actor-critic

@@ -1,5 +1,5 @@
 //! The four MuJoCo families: Hopper-params, Walker2d-params, InvDoublePend-params and
-//! Cheetah-vel-ood (`../shared/spec/environments.md`, "MuJoCo families"), on the real MuJoCo
+//! Cheetah-vel-ood, on the real MuJoCo
 //! 3.17 C library through `mujoco-rs`.
 //!
 //! Layout:
