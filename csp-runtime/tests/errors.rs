@@ -67,6 +67,49 @@ fn unknown_variable_and_variable_beyond_the_observation_size() {
 }
 
 #[test]
+fn a_syntax_error_is_reported_before_a_semantic_error_earlier_in_the_formula() {
+    // No `obs` lines: `x0` is beyond the observation size, but the formula does not even parse.
+    let e = Policy::parse("version: 1\na0 = tanh(x0 +)\n").unwrap_err();
+    assert_eq!(
+        (e.kind, e.line, e.column),
+        (
+            ErrorKind::Expected {
+                expected: "an operand (a number, `x<i>`, a call or `(`)",
+                found: Some(')')
+            },
+            2,
+            15
+        )
+    );
+    // Every kind of semantic error waits for the syntax of the rest of the formula.
+    for bad in ["y3", "x7", "tan(x0)", "mul(x0)", "tanh(x0)"] {
+        let (kind, line, col) = err(&format!("a0 = tanh({bad} + 2.3.4)\n"));
+        assert_eq!(
+            kind,
+            ErrorKind::InvalidNumber {
+                text: "2.3.4".into()
+            },
+            "{bad}"
+        );
+        assert_eq!((line, col), (1, 14 + bad.len()), "{bad}");
+        let (kind, _, col) = err(&format!("a0 = tanh(1 + {bad}) )\n"));
+        assert!(
+            matches!(kind, ErrorKind::Expected { .. }),
+            "{bad}: {kind:?}"
+        );
+        assert_eq!(col, 17 + bad.len(), "{bad}");
+    }
+    // Without a syntax error, the first semantic error is the one reported.
+    assert_eq!(
+        err("a0 = tanh(y3 + x7)\n"),
+        (ErrorKind::UnknownVariable { name: "y3".into() }, 1, 11)
+    );
+    let (kind, _, col) = err("a0 = tanh(mul(x0) + tan(x9))\n");
+    assert!(matches!(kind, ErrorKind::WrongArity { .. }), "{kind:?}");
+    assert_eq!(col, 11);
+}
+
+#[test]
 fn numbers_that_do_not_parse() {
     for (bad, col) in [
         ("1.2.3", 11),

@@ -470,10 +470,14 @@ impl State {
             obs_dim: self.obs.len(),
             nest: 0,
             work: 0,
+            deferred: None,
         };
-        let expr = parser.sum()?.into_expr();
-        let s = expect_char(parser.rest, b')', "`)` closing `tanh(`")?;
-        expect_end(s)?;
+        let parsed = parser.sum().and_then(|n| {
+            let s = expect_char(parser.rest, b')', "`)` closing `tanh(`")?;
+            expect_end(s)?;
+            Ok(n)
+        });
+        let expr = parser.finish(parsed)?.into_expr();
         self.nodes += expr.node_count();
         if self.nodes > MAX_NODES {
             return fail(
@@ -762,9 +766,43 @@ struct ExprParser<'a> {
     nest: usize,
     /// Terms copied so far (see [`MAX_WORK`]).
     work: usize,
+    /// The first semantic error of the formula (an unknown name, a variable beyond the
+    /// observation size, a call with the wrong arity), kept while parsing goes on: a syntax
+    /// error anywhere in the formula is the more useful report, because fixing the name first
+    /// would only reveal it (see [`ExprParser::finish`]).
+    deferred: Option<Fail<'a>>,
 }
 
 impl<'a> ExprParser<'a> {
+    /// Records a semantic error at `at` (the first one wins) and returns the operand that stands
+    /// in for the bad one, so that parsing can check the rest of the formula's syntax. The
+    /// stand-in is a variable, never a constant: it folds into nothing, so it cannot cause an
+    /// error of its own.
+    fn defer(&mut self, at: &'a str, kind: ErrorKind) -> Node {
+        if self.deferred.is_none() {
+            self.deferred = Some(Fail(Box::new(Failure { at, kind })));
+        }
+        Node::leaf(Expr::Var(0))
+    }
+
+    /// The outcome of a formula parsed up to `result`: a syntax error (a token or number that
+    /// does not parse) is reported first; otherwise the first semantic error, which comes
+    /// before anything else that stopped the parser (a limit, a constant that overflows).
+    fn finish<T>(&mut self, result: Result<T, Fail<'a>>) -> Result<T, Fail<'a>> {
+        match (result, self.deferred.take()) {
+            (Err(f), _)
+                if matches!(
+                    f.0.kind,
+                    ErrorKind::Expected { .. } | ErrorKind::InvalidNumber { .. }
+                ) =>
+            {
+                Err(f)
+            }
+            (_, Some(d)) => Err(d),
+            (result, None) => result,
+        }
+    }
+
     /// `EXPR = TERM { ("+" | "-") TERM }`
     fn sum(&mut self) -> Result<Node, Fail<'a>> {
         let start = ws(self.rest);
@@ -908,39 +946,37 @@ impl<'a> ExprParser<'a> {
             self.rest = args_start;
             return self.call(s, word, after);
         }
-        if let Some(index) = numbered_index(word, b'x') {
-            let Some(index) = index else {
-                return fail(s, ErrorKind::UnknownVariable { name: word.into() });
-            };
-            if index >= self.obs_dim {
-                return fail(
-                    s,
-                    ErrorKind::VariableOutOfRange {
-                        index,
-                        obs_dim: self.obs_dim,
-                    },
-                );
-            }
-            self.rest = rest;
-            return Ok(Node::leaf(Expr::Var(index)));
-        }
         if word == "tanh" || Op::from_name(word).is_some() {
             return expected(after, "`(` after the function name");
         }
-        fail(s, ErrorKind::UnknownVariable { name: word.into() })
+        self.rest = rest;
+        let index = match numbered_index(word, b'x') {
+            Some(Some(index)) if index < self.obs_dim => return Ok(Node::leaf(Expr::Var(index))),
+            Some(Some(index)) => ErrorKind::VariableOutOfRange {
+                index,
+                obs_dim: self.obs_dim,
+            },
+            _ => ErrorKind::UnknownVariable { name: word.into() },
+        };
+        Ok(self.defer(s, index))
     }
 
     /// `FUNC "(" EXPR { "," EXPR } ")"`; `s` is at the name, `paren` at `(`, the cursor after
     /// it.
     fn call(&mut self, s: &'a str, word: &str, paren: &'a str) -> Result<Node, Fail<'a>> {
-        if word == "tanh" {
-            return fail(s, ErrorKind::MisplacedTanh);
-        }
-        let Some(op) = Op::from_name(word) else {
-            return fail(s, ErrorKind::UnknownFunction { name: word.into() });
+        let op = match Op::from_name(word) {
+            Some(op) => Some(op),
+            None if word == "tanh" => {
+                self.defer(s, ErrorKind::MisplacedTanh);
+                None
+            }
+            None => {
+                self.defer(s, ErrorKind::UnknownFunction { name: word.into() });
+                None
+            }
         };
         self.enter(paren)?;
-        let mut args = Vec::with_capacity(op.arity());
+        let mut args = Vec::with_capacity(op.map_or(1, Op::arity));
         let mut deepest = 0;
         loop {
             let arg = self.sum()?;
@@ -957,15 +993,17 @@ impl<'a> ExprParser<'a> {
             }
         }
         self.nest -= 1;
+        let Some(op) = op else {
+            // Already deferred: the arguments were parsed for their syntax only.
+            return Ok(Node::leaf(Expr::Var(0)));
+        };
         if args.len() != op.arity() {
-            return fail(
-                s,
-                ErrorKind::WrongArity {
-                    function: op.name(),
-                    expected: op.arity(),
-                    found: args.len(),
-                },
-            );
+            let kind = ErrorKind::WrongArity {
+                function: op.name(),
+                expected: op.arity(),
+                found: args.len(),
+            };
+            return Ok(self.defer(s, kind));
         }
         check_depth(deepest + 1, s)?;
         Ok(Node::new(Expr::call(op, args), deepest + 1))
