@@ -21,6 +21,13 @@
 //! removed afterwards. `model.safetensors` is self-contained: it is what `CspModel::load` and
 //! `csp-export` read.
 //!
+//! Faults: every safetensors file carries the digest of its tensors, checked on load (see
+//! [`crate::params::TENSOR_DIGEST_KEY`]), so a damaged file is an error naming it rather than a
+//! silently different model. `resume` tries the checkpoints newest first ([`resume_order`]) and
+//! continues from the newest that reads back whole, with a warning for each it skips. A write
+//! killed half-way leaves its temporary directory (`.ckpt-NNNNNN.tmpPID`), which
+//! [`remove_stale_temporaries`] deletes when a run starts or resumes.
+//!
 //! Model selection: soft actor-critic on cart-pole reaches the maximum return and then drifts
 //! away from it and back (the Q values keep growing after the returns saturate), so the model
 //! after the last iteration is often not the best one the run produced. Every evaluation scores
@@ -288,6 +295,69 @@ fn pointed(run: &Path, pointer: &str) -> Result<Option<PathBuf>> {
     Ok(Some(dir))
 }
 
+/// The complete checkpoints of a run in the order `resume` tries them: the one `LATEST` names
+/// first, then every other `ckpt-N` directory, newest first. A `LATEST` that is missing,
+/// unreadable or names a directory that is gone only loses its place at the front.
+pub fn resume_order(run: &Path) -> Result<Vec<PathBuf>> {
+    let dir = checkpoints_dir(run);
+    if !dir.is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .with_context(|| format!("listing {}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("ckpt-"))
+        .collect();
+    names.sort_unstable_by(|a, b| b.cmp(a));
+    let latest = std::fs::read_to_string(dir.join("LATEST"))
+        .ok()
+        .map(|s| s.trim().to_string());
+    if let Some(pos) = latest.and_then(|l| names.iter().position(|n| *n == l)) {
+        let l = names.remove(pos);
+        names.insert(0, l);
+    }
+    Ok(names.into_iter().map(|n| dir.join(n)).collect())
+}
+
+/// Whether `name` is a temporary this module or [`write_atomic`] writes in the checkpoints
+/// directory: `.NAME.tmpPID`.
+fn is_temporary(name: &str) -> bool {
+    name.starts_with('.')
+        && name
+            .rsplit_once(".tmp")
+            .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Removes the temporaries a killed checkpoint write left in `run`'s checkpoints directory
+/// (directories `.ckpt-NNNNNN.tmpPID`, `.best-NNNNNN.tmpPID`, files `.LATEST.tmpPID`). Called
+/// before a run writes anything: no other writer of the run may be running, so every one of
+/// them is stale. Returns what it removed.
+pub fn remove_stale_temporaries(run: &Path) -> Result<Vec<PathBuf>> {
+    let dir = checkpoints_dir(run);
+    if !dir.is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut removed = Vec::new();
+    for e in std::fs::read_dir(&dir).with_context(|| format!("listing {}", dir.display()))? {
+        let path = e?.path();
+        let name = path.file_name().unwrap_or_default().to_string_lossy();
+        if !is_temporary(&name) {
+            continue;
+        }
+        if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        }
+        .with_context(|| format!("removing the stale temporary {}", path.display()))?;
+        removed.push(path);
+    }
+    removed.sort();
+    Ok(removed)
+}
+
 /// Resolves a path given to `CspModel::load` or `evaluate`: a run directory (its selected model,
 /// `checkpoints/BEST`, or its latest checkpoint before any evaluation), a checkpoint directory,
 /// or a `model.safetensors` file.
@@ -381,6 +451,22 @@ pub fn read_training_state(dir: &Path) -> Result<(HostTensors, HostTensors, RunS
 mod tests {
     use super::*;
     use rand::{RngCore, SeedableRng};
+
+    #[test]
+    fn temporaries_are_told_from_checkpoints() {
+        for t in [".ckpt-000012.tmp4242", ".best-000030.tmp7", ".LATEST.tmp12"] {
+            assert!(is_temporary(t), "{t}");
+        }
+        for n in [
+            "ckpt-000012",
+            "LATEST",
+            ".ckpt-000012.tmp",
+            ".x.tmpabc",
+            "a.tmp12",
+        ] {
+            assert!(!is_temporary(n), "{n}");
+        }
+    }
 
     #[test]
     fn rng_state_round_trips_mid_stream() {

@@ -19,6 +19,8 @@
 //! * [`model`] and [`context`]: what `csp-export` reads (`CspModel`, `ctx.json`).
 //! * [`task_space`], [`diagnostics`] and [`ablation`]: whether the context matters (task
 //!   parameters as points, the probe and variance ratio of z, own against foreign z).
+//! * [`digest`]: SHA-256 of files and tensors (integrity of checkpoints, which model a context
+//!   belongs to).
 //! * [`allocator`]: the training binary's memory allocator (mimalloc, kept memory).
 
 pub mod ablation;
@@ -31,6 +33,7 @@ pub mod config;
 pub mod context;
 pub mod critic;
 pub mod diagnostics;
+pub mod digest;
 pub mod encoder;
 pub mod evaluate;
 pub mod fsutil;

@@ -117,6 +117,12 @@ impl ParamStore {
     }
 }
 
+/// The metadata key of the digest [`HostTensors::save`] writes and [`HostTensors::load`] checks:
+/// [`crate::digest::tensors_sha256`] of the tensors. A safetensors header says where each
+/// tensor's bytes are but not what they should be, so without it a flipped bit in the weights
+/// loads silently and exports a different formula.
+pub const TENSOR_DIGEST_KEY: &str = "tensor_sha256";
+
 /// Tensors copied to the host, by name: what checkpoints are made of.
 #[derive(Debug, Default, Clone, PartialEq)]
 pub struct HostTensors {
@@ -150,7 +156,8 @@ impl HostTensors {
         self.map.extend(other.map);
     }
 
-    /// Writes a safetensors file atomically (temporary file + rename) with string metadata.
+    /// Writes a safetensors file atomically (temporary file + rename) with string metadata and
+    /// the tensors' digest ([`TENSOR_DIGEST_KEY`], replacing any the caller passed).
     pub fn save(&self, path: &Path, metadata: &BTreeMap<String, String>) -> Result<()> {
         let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = self
             .map
@@ -168,21 +175,50 @@ impl HostTensors {
                     .map_err(|e| anyhow::anyhow!("tensor `{k}`: {e}"))
             })
             .collect::<Result<_>>()?;
-        let meta: HashMap<String, String> = metadata.clone().into_iter().collect();
+        let mut meta: HashMap<String, String> = metadata.clone().into_iter().collect();
+        let digest = crate::digest::tensors_sha256(
+            bytes
+                .iter()
+                .map(|(k, shape, b)| (k.as_str(), shape.as_slice(), b.as_slice())),
+        );
+        meta.insert(TENSOR_DIGEST_KEY.into(), digest);
         let data = safetensors::tensor::serialize(views, Some(meta))
             .map_err(|e| anyhow::anyhow!("serialising {}: {e}", path.display()))?;
         crate::fsutil::write_atomic(path, &data)
     }
 
-    /// Reads a safetensors file written by [`HostTensors::save`]; returns it and its metadata.
+    /// Reads a safetensors file written by [`HostTensors::save`]; returns it and its metadata
+    /// (without the digest). The tensors must match the file's digest when it has one; files
+    /// written before digests existed have none and load as they are.
     pub fn load(path: &Path) -> Result<(HostTensors, BTreeMap<String, String>)> {
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
         let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
             .map_err(|e| anyhow::anyhow!("{}: not a safetensors file: {e}", path.display()))?;
         let st = safetensors::SafeTensors::deserialize(&bytes)
             .map_err(|e| anyhow::anyhow!("{}: not a safetensors file: {e}", path.display()))?;
+        let mut meta: BTreeMap<String, String> = meta
+            .metadata()
+            .clone()
+            .unwrap_or_default()
+            .into_iter()
+            .collect();
+        let tensors = st.tensors();
+        if let Some(want) = meta.remove(TENSOR_DIGEST_KEY) {
+            let got = crate::digest::tensors_sha256(
+                tensors
+                    .iter()
+                    .map(|(k, v)| (k.as_str(), v.shape(), v.data())),
+            );
+            if got != want {
+                bail!(
+                    "{}: damaged file: its tensors do not match the digest written with them \
+                     (metadata `{TENSOR_DIGEST_KEY}` {want}, the data gives {got})",
+                    path.display()
+                );
+            }
+        }
         let mut out = HostTensors::default();
-        for (name, view) in st.tensors() {
+        for (name, view) in tensors {
             if view.dtype() != safetensors::Dtype::F32 {
                 bail!(
                     "{}: tensor `{name}` is {:?}, expected F32",
@@ -197,12 +233,6 @@ impl HostTensors {
                 .collect();
             out.insert_raw(&name, view.shape().to_vec(), data);
         }
-        let meta = meta
-            .metadata()
-            .clone()
-            .unwrap_or_default()
-            .into_iter()
-            .collect();
         Ok((out, meta))
     }
 }
@@ -234,6 +264,40 @@ mod tests {
         assert_eq!(m, meta);
         b.load_prefix(&loaded, "x.", "test").unwrap();
         assert_eq!(b.to_host("x.").unwrap(), a.to_host("x.").unwrap());
+    }
+
+    #[test]
+    fn a_changed_tensor_byte_is_an_error_naming_the_file_and_old_files_still_load() {
+        let mut t = HostTensors::default();
+        t.insert_raw("a.w", vec![2, 3], (0..6).map(|i| i as f32).collect());
+        t.insert_raw("b.b", vec![3], vec![0.5, -1.0, 2.0]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.safetensors");
+        t.save(&path, &BTreeMap::new()).unwrap();
+        assert_eq!(HostTensors::load(&path).unwrap().0, t);
+        // Flip one bit of the last tensor byte: the header (and so the shapes) stay intact.
+        let mut bytes = std::fs::read(&path).unwrap();
+        *bytes.last_mut().unwrap() ^= 0x01;
+        std::fs::write(&path, &bytes).unwrap();
+        let err = HostTensors::load(&path).unwrap_err().to_string();
+        assert!(err.contains("m.safetensors: damaged file"), "{err}");
+        // A file without a digest (written before digests existed) loads as it is.
+        let raw: Vec<u8> = [1.5f32, -2.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &raw);
+        let views = vec![("c".to_string(), view.unwrap())];
+        let old: HashMap<String, String> = [("k".to_string(), "v".to_string())].into();
+        let old_path = dir.path().join("old.safetensors");
+        std::fs::write(
+            &old_path,
+            safetensors::tensor::serialize(views, Some(old)).unwrap(),
+        )
+        .unwrap();
+        let (loaded, meta) = HostTensors::load(&old_path).unwrap();
+        assert_eq!(loaded.get("c"), Some(&(vec![2], vec![1.5, -2.0])));
+        assert_eq!(meta.get("k").map(String::as_str), Some("v"));
     }
 
     #[test]

@@ -145,6 +145,18 @@ impl std::fmt::Debug for Trainer {
     }
 }
 
+/// Deletes what a killed checkpoint write left behind (see
+/// [`checkpoint::remove_stale_temporaries`]), saying so on stderr.
+fn remove_stale_temporaries(run_dir: &Path) -> Result<()> {
+    for p in checkpoint::remove_stale_temporaries(run_dir)? {
+        eprintln!(
+            "csp-train: removed {}, left by an interrupted checkpoint write",
+            p.display()
+        );
+    }
+    Ok(())
+}
+
 impl Trainer {
     /// A new run in `run_dir` (created). Refuses a directory that already holds a run.
     pub fn create(cfg: TrainConfig, run_dir: &Path) -> Result<Self> {
@@ -170,6 +182,7 @@ impl Trainer {
         cfg.validate()?;
         std::fs::create_dir_all(run_dir)
             .with_context(|| format!("creating {}", run_dir.display()))?;
+        remove_stale_temporaries(run_dir)?;
         crate::fsutil::write_atomic(&run_dir.join("config.toml"), cfg.to_toml()?.as_bytes())?;
         Self::build(cfg, run_dir, family)
     }
@@ -217,8 +230,13 @@ impl Trainer {
         })
     }
 
-    /// Reopens a run at its newest checkpoint. `overrides` may change fields that do not
+    /// Reopens a run at its newest intact checkpoint. `overrides` may change fields that do not
     /// affect shapes (e.g. `iterations` to extend a run); anything else is refused.
+    ///
+    /// A checkpoint that does not read back whole (a truncated or damaged file, a tensor
+    /// digest that does not match) is skipped with a warning on stderr, and the next older one
+    /// is tried: a run killed or corrupted at its newest checkpoint loses the iterations since
+    /// the one before, not the run. When none is intact the error names each one's fault.
     pub fn resume(run_dir: &Path, overrides: &crate::config::ConfigOverrides) -> Result<Self> {
         let cfg_path = run_dir.join("config.toml");
         let saved = TrainConfig::load(&cfg_path)?;
@@ -229,16 +247,56 @@ impl Trainer {
         if cfg != saved {
             crate::fsutil::write_atomic(&cfg_path, cfg.to_toml()?.as_bytes())?;
         }
-        let family = csp_envs::family(&cfg.env)?;
-        let mut t = Self::build(cfg, run_dir, family)?;
-        let Some(dir) = checkpoint::latest(run_dir)? else {
+        remove_stale_temporaries(run_dir)?;
+        let candidates = checkpoint::resume_order(run_dir)?;
+        if candidates.is_empty() {
             // Killed before the first checkpoint: start over, nothing was kept.
-            return Ok(t);
-        };
-        let model = checkpoint::read_model(&dir)?;
+            return Self::build(cfg.clone(), run_dir, csp_envs::family(&cfg.env)?);
+        }
+        let mut faults = Vec::new();
+        for dir in &candidates {
+            // A fresh trainer per attempt: a failed restore may have loaded part of its state.
+            let mut t = Self::build(cfg.clone(), run_dir, csp_envs::family(&cfg.env)?)?;
+            match t.restore(dir) {
+                Ok(()) => {
+                    if !faults.is_empty() {
+                        eprintln!(
+                            "csp-train: warning: resuming from {} (iteration {}) instead",
+                            dir.display(),
+                            t.state.iteration
+                        );
+                    }
+                    return Ok(t);
+                }
+                Err(e) => {
+                    eprintln!(
+                        "csp-train: warning: checkpoint {} cannot be resumed from: {e:#}",
+                        dir.display()
+                    );
+                    faults.push(format!("{}: {e:#}", dir.display()));
+                }
+            }
+        }
+        bail!(
+            "{}: no checkpoint can be resumed from: {}",
+            run_dir.display(),
+            faults.join("; ")
+        )
+    }
+
+    /// Loads checkpoint `dir` (model, optimizer state, replay, loop state, the metrics up to
+    /// its iteration) into this freshly built trainer.
+    fn restore(&mut self, dir: &Path) -> Result<()> {
+        let t = self;
+        let run_dir = t.run_dir.clone();
+        let model_path = dir.join("model.safetensors");
+        if !model_path.is_file() {
+            bail!("{} is missing", model_path.display());
+        }
+        let model = checkpoint::read_model(&model_path)?;
         let origin = model.path.display().to_string();
         t.agent.ps.load_prefix(&model.tensors, "", &origin)?;
-        let (optim, replay, state) = checkpoint::read_training_state(&dir)?;
+        let (optim, replay, state) = checkpoint::read_training_state(dir)?;
         for opt in t.agent.optimizers_mut() {
             let name = opt_name(opt);
             let step = *state.adam_steps.get(&name).with_context(|| {
@@ -271,7 +329,7 @@ impl Trainer {
             t.metrics = m;
         }
         t.state = state;
-        Ok(t)
+        Ok(())
     }
 
     pub fn run_dir(&self) -> &Path {
