@@ -1,28 +1,119 @@
 //! From a context file (or a test task of the run) to the [`TaskInput`] of the pipeline.
 //!
 //! The context file is csp-train's `ContextFile` (`csp_train::context`), read and validated by
-//! csp-train's own loader. Here: which model it belongs to (its `run`, resolved against the
-//! context file's directory first, then the working directory, unless `--model` overrides), that
-//! it fits that model (family, sizes), and z (the context's own, else the encoder's posterior
-//! mean of its transitions).
+//! csp-train's own loader. Here: which model it belongs to ([`resolve_model`], unless `--model`
+//! overrides), that it fits that model (family, sizes), and z (the context's own, else the
+//! encoder's posterior mean of its transitions).
 
 use crate::export::TaskInput;
 use anyhow::{Context, Result, bail};
 use csp_train::CspModel;
+use csp_train::checkpoint::model_file;
 use csp_train::context::{ContextFile, collect_context};
+use csp_train::digest::file_sha256;
 use std::path::{Path, PathBuf};
 
-/// The run a context names: relative to the context file's directory if that exists, else as
-/// given (relative to the working directory).
-pub fn resolve_run(ctx_path: &Path, run: &str) -> PathBuf {
-    let given = PathBuf::from(run);
-    if given.is_absolute() {
-        return given;
+/// The model a context names, and how it was found.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ResolvedModel {
+    /// What to load: the run directory, checkpoint directory or model file found.
+    pub path: PathBuf,
+    /// Which of the context's names found it (`the context's absolute path`, ...).
+    pub how: &'static str,
+    /// Set when the context records its model's digest and no candidate has it: the model
+    /// found is used anyway, and this says so.
+    pub mismatch: Option<String>,
+}
+
+/// Finds the model a context names. The candidates, in order: `run` when it is absolute;
+/// `run_relative` from the context file's directory; and, for a relative `run` (files written
+/// before the context recorded an absolute path), `run` from the context file's directory, then
+/// from the working directory. A candidate counts when it exists; when the context records the
+/// model file's digest (`model_sha256`), the first candidate whose model file has that digest
+/// wins, and if none has it the first that exists is used, with [`ResolvedModel::mismatch`]
+/// set. A different model is a warning rather than an error: the context's transitions are
+/// still the task's, z is inferred by the model loaded, and the export is verified against that
+/// model, so the result is a correct policy of the model used; the warning says that it is not
+/// the model the context was collected with (`--model` names one explicitly).
+pub fn resolve_model(ctx_path: &Path, ctx: &ContextFile) -> Result<ResolvedModel> {
+    // `ctx.json` has the parent "", so paths beside it stay as short as they were given.
+    let ctx_dir = ctx_path.parent().unwrap_or(Path::new(""));
+    let run = PathBuf::from(&ctx.run);
+    let mut candidates: Vec<(PathBuf, &'static str)> = Vec::new();
+    if run.is_absolute() {
+        candidates.push((run.clone(), "the context's absolute path `run`"));
     }
-    let beside = ctx_path.parent().map(|d| d.join(&given));
-    match beside {
-        Some(p) if p.exists() => p,
-        _ => given,
+    if let Some(rel) = &ctx.run_relative {
+        candidates.push((
+            ctx_dir.join(rel),
+            "the context's `run_relative`, from the context file's directory",
+        ));
+    }
+    if !run.is_absolute() {
+        candidates.push((
+            ctx_dir.join(&run),
+            "the context's `run`, from the context file's directory",
+        ));
+        candidates.push((
+            run.clone(),
+            "the context's `run`, from the working directory",
+        ));
+    }
+    let mut first: Option<(PathBuf, &'static str, Option<String>)> = None;
+    for (path, how) in &candidates {
+        if !path.exists() {
+            continue;
+        }
+        let Some(want) = &ctx.model_sha256 else {
+            return Ok(ResolvedModel {
+                path: path.clone(),
+                how,
+                mismatch: None,
+            });
+        };
+        // A candidate whose model cannot be read is left to the loader to report, if it is used.
+        let got = model_file(path)
+            .and_then(|f| Ok((file_sha256(&f)?, f)))
+            .ok();
+        if got.as_ref().is_some_and(|(d, _)| d == want) {
+            return Ok(ResolvedModel {
+                path: path.clone(),
+                how,
+                mismatch: None,
+            });
+        }
+        if first.is_none() {
+            let what = match &got {
+                Some((d, f)) => format!("{} has sha256 {d}", f.display()),
+                None => format!("{} has no readable model file", path.display()),
+            };
+            first = Some((path.clone(), how, Some(what)));
+        }
+    }
+    match first {
+        Some((path, how, what)) => Ok(ResolvedModel {
+            mismatch: what.map(|what| {
+                format!(
+                    "{}: the model found is not the one this context was collected with ({what}, \
+                     the context's `model_sha256` is {}); exporting with it anyway (--model \
+                     chooses the model explicitly)",
+                    ctx_path.display(),
+                    ctx.model_sha256.as_deref().unwrap_or_default()
+                )
+            }),
+            path,
+            how,
+        }),
+        None => bail!(
+            "{}: no such run directory or checkpoint file as the context names (tried {}); \
+             pass --model PATH",
+            ctx_path.display(),
+            candidates
+                .iter()
+                .map(|(p, _)| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     }
 }
 

@@ -70,8 +70,9 @@ struct Args {
     )]
     task: Option<PathBuf>,
 
-    /// Run directory, checkpoint directory or model.safetensors [default: the run named in the
-    /// context file, relative to its directory, else to the working directory]
+    /// Run directory, checkpoint directory or model.safetensors [default: the model the context
+    /// file names: its absolute path, else from the context file's directory (checked against
+    /// the model digest the context records)]
     #[arg(long, value_name = "PATH", required_if_eq("all_test_tasks", "true"))]
     model: Option<PathBuf>,
 
@@ -304,9 +305,15 @@ fn run(args: &Args) -> Result<(), Failure> {
     }
     let ctx_path = args.task.as_deref().expect("clap requires --task");
     let ctx = context::load_context(ctx_path).map_err(Failure::input)?;
-    let model_path = match &args.model {
-        Some(p) => p.clone(),
-        None => context::resolve_run(ctx_path, &ctx.run),
+    let (model_path, how) = match &args.model {
+        Some(p) => (p.clone(), "given by --model"),
+        None => {
+            let found = context::resolve_model(ctx_path, &ctx).map_err(Failure::input)?;
+            if let Some(w) = &found.mismatch {
+                eprintln!("csp-export: warning: {w}");
+            }
+            (found.path, found.how)
+        }
     };
     let model = load_model(&model_path, &dev)?;
     let input = context::task_input(&model, &ctx, &ctx_path.display().to_string())
@@ -314,7 +321,11 @@ fn run(args: &Args) -> Result<(), Failure> {
     let exported = export_task(&model, &input, &opts)
         .map_err(|e| export_failure(e, &ctx_path.display().to_string()))?;
     let text = render(&exported, format, rust_opts);
-    write_out(args.output.as_deref(), &text)
+    write_out(args.output.as_deref(), &text)?;
+    // After the output, so that a failure stays one line; the model may not be where the
+    // context was written, so say which one this is.
+    eprintln!("csp-export: model {} ({how})", model.source().display());
+    Ok(())
 }
 
 /// `--policy FILE`: the policy printed in `format`, to `output` or stdout.

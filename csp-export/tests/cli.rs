@@ -79,7 +79,12 @@ fn the_documented_command_prints_rust_to_stdout() {
     // `csp-export --task ctx.json > policy.rs`, run where ctx.json is.
     let out = run_in(f.dir.path(), &["--task", "ctx.json"]);
     assert_eq!(out.code, 0, "{}", out.stderr);
-    assert!(out.stderr.is_empty(), "{}", out.stderr);
+    // One line on stderr: which model, found how.
+    assert_eq!(
+        out.stderr,
+        "csp-export: model cp/model.safetensors (the context's `run`, from the context file's \
+         directory)\n"
+    );
     assert!(
         out.stdout
             .starts_with("// Closed-form CSP policy: cartpole-fl-ood, test task 2."),
@@ -199,6 +204,98 @@ fn the_format_follows_the_output_extension() {
     );
     let out = run_in(f.dir.path(), &[]);
     assert_fails(&out, 2, "--task");
+}
+
+#[test]
+fn the_context_finds_its_model_by_absolute_path_then_relative_path_and_checks_its_digest() {
+    let f = fixture();
+    let mut ctx = common::read_context(&f.ctx);
+    ctx.name_model(&f.run, &f.ctx).unwrap();
+    ctx.save(&f.ctx).unwrap();
+    let run = std::fs::canonicalize(&f.run).unwrap();
+    assert_eq!(ctx.run, run.display().to_string());
+    assert_eq!(ctx.run_relative.as_deref(), Some("cp"));
+    let want = run.join("model.safetensors");
+    let original = std::fs::read(&want).unwrap();
+
+    // A copy of the context alone, elsewhere: found by the absolute path.
+    let elsewhere = tempfile::tempdir().unwrap();
+    std::fs::copy(&f.ctx, elsewhere.path().join("ctx.json")).unwrap();
+    let out = run_in(elsewhere.path(), &["--task", "ctx.json"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert_eq!(
+        out.stderr,
+        format!(
+            "csp-export: model {} (the context's absolute path `run`)\n",
+            want.display()
+        )
+    );
+    let reference = out.stdout;
+
+    // The run and the context moved together: the absolute path is gone, the relative one
+    // finds it.
+    let moved = elsewhere.path().join("moved");
+    std::fs::rename(f.dir.path(), &moved)
+        .or_else(|_| {
+            // Another file system: copy instead.
+            std::fs::create_dir_all(moved.join("cp"))?;
+            std::fs::copy(
+                run.join("model.safetensors"),
+                moved.join("cp/model.safetensors"),
+            )?;
+            std::fs::copy(&f.ctx, moved.join("ctx.json")).map(|_| ())
+        })
+        .unwrap();
+    let out = run_in(elsewhere.path(), &["--task", "moved/ctx.json"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(
+        out.stderr
+            .contains("(the context's `run_relative`, from the context file's directory)"),
+        "{}",
+        out.stderr
+    );
+    assert_eq!(out.stdout, reference);
+
+    // Another model where the context's run was: the digest tells, the export goes on with a
+    // warning naming both digests.
+    let other = tempfile::tempdir().unwrap();
+    let other_run = other.path().join("cp");
+    common::sparse_checkpoint(
+        &other_run,
+        "cartpole-fl-ood",
+        4,
+        Some(&common::cartpole_paths()),
+    );
+    std::fs::remove_dir_all(moved.join("cp")).unwrap();
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::copy(other_run.join("model.safetensors"), &want).unwrap();
+    let out = run_in(elsewhere.path(), &["--task", "ctx.json"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    let lines: Vec<&str> = out.stderr.lines().collect();
+    assert_eq!(lines.len(), 2, "{}", out.stderr);
+    assert!(
+        lines[0].starts_with(
+            "csp-export: warning: ctx.json: the model found is not the one this \
+             context was collected with"
+        ),
+        "{}",
+        lines[0]
+    );
+    assert!(
+        lines[0].contains(ctx.model_sha256.as_deref().unwrap()),
+        "{}",
+        lines[0]
+    );
+    assert_ne!(out.stdout, reference, "another model, another formula");
+    // With the right model back beside the context, the digest picks it over the wrong one at
+    // the absolute path.
+    std::fs::create_dir_all(moved.join("cp")).unwrap();
+    std::fs::write(moved.join("cp/model.safetensors"), &original).unwrap();
+    let out = run_in(elsewhere.path(), &["--task", "moved/ctx.json"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert_eq!(out.stderr.lines().count(), 1, "{}", out.stderr);
+    assert!(out.stderr.contains("`run_relative`"), "{}", out.stderr);
+    assert_eq!(out.stdout, reference);
 }
 
 #[test]

@@ -337,7 +337,8 @@ fn collect(a: CollectArgs) -> Result<()> {
         _ => bail!("choose the task with one of --test-task N, --train-task N or --task JSON"),
     };
     let mut ctx: ContextFile = collect_context(&model, &task, a.seed)?;
-    ctx.run = a.run.display().to_string();
+    // An absolute path and the model's digest: the context is read from other directories.
+    ctx.name_model(&a.run, &a.out)?;
     ctx.label = Some(a.label.unwrap_or(label));
     ctx.save(Path::new(&a.out))?;
     println!(
