@@ -10,6 +10,7 @@ use clap::Parser;
 use csp::closed_loop;
 use csp::export_tasks::{self, TaskExport};
 use csp_runtime::Policy;
+use csp_train::checkpoint::BestModel;
 use csp_train::config::{ConfigOverrides, PolicyKind, Setting, TrainConfig};
 use csp_train::evaluate::evaluate_tasks;
 use csp_train::model::CspModel;
@@ -316,14 +317,41 @@ impl Report<'_> {
         let formula_mean = self.formula_returns.iter().sum::<f64>() / n;
         println!();
         println!(
+            "{}",
+            model_line(
+                self.model.iteration(),
+                self.training.iterations,
+                self.training.best.as_ref(),
+                self.model.config().schedule_iterations
+            )
+        );
+        println!(
             "mean test return: {:.2} (evaluation protocol, {} test tasks x {} runs; \
              `csp-train evaluate --run {} --runs {}` gives the same)",
             self.protocol_mean,
-            self.exports.len(),
+            self.protocol_returns.len(),
             self.args.eval_runs,
             self.args.out.display(),
             self.args.eval_runs
         );
+        let exported: Vec<usize> = self.exports.iter().map(|e| e.index).collect();
+        let selected = self.training.best.is_some();
+        println!(
+            "{}",
+            export_line(
+                self.protocol_returns.len(),
+                &exported,
+                self.refused,
+                selected
+            )
+        );
+        if self.exports.is_empty() {
+            println!(
+                "run: {} (checkpoints, metrics.csv, plots, quickstart.json); no policy files written",
+                self.args.out.display()
+            );
+            return;
+        }
         println!(
             "mean return of the exported formulas through csp-runtime: {formula_mean:.2} ({} \
              exported tasks x {} episodes)",
@@ -347,8 +375,14 @@ impl Report<'_> {
             "run: {} (checkpoints, metrics.csv, plots, quickstart.json)",
             self.args.out.display()
         );
+        let which = if self.refused.is_empty() {
+            "KK".to_string()
+        } else {
+            let ks: Vec<String> = exported.iter().map(|k| format!("{k:02}")).collect();
+            format!("{{{}}}", ks.join(","))
+        };
         println!(
-            "policies: {}/test-task-KK.{{ctx.json,json,rs,txt,tex}}",
+            "policies: {}/test-task-{which}.{{ctx.json,json,rs,txt,tex}}",
             self.policies.display()
         );
         if let Some(e) = self.exports.first() {
@@ -380,6 +414,7 @@ impl Report<'_> {
         serde_json::json!({
             "family": FAMILY,
             "checkpoint_iteration": self.model.iteration(),
+            "selected_model": self.training.best.is_some(),
             "eval_runs": self.args.eval_runs,
             "eval_seed": EVAL_SEED,
             "formula_episodes": self.args.formula_episodes,
@@ -388,5 +423,119 @@ impl Report<'_> {
             "tasks": tasks,
             "not_exported": self.refused.iter().map(|(k, why)| serde_json::json!({"index": k, "reason": why})).collect::<Vec<_>>(),
         })
+    }
+}
+
+/// Which model the results are of: the run's selected one (and why it was selected), or its
+/// newest checkpoint when none was selected yet, and why not. The iteration matters: the model
+/// selected is often not the last one (csp-train's README, "Model selection").
+fn model_line(
+    iteration: usize,
+    trained: usize,
+    best: Option<&BestModel>,
+    schedule_iterations: usize,
+) -> String {
+    match best {
+        Some(b) => format!(
+            "model: the run's selected model, after iteration {iteration} of {trained} (best \
+             deployed return on the train tasks: {:.2}; test {:.2} at that evaluation)",
+            b.train_return, b.test_return
+        ),
+        None => format!(
+            "model: the newest checkpoint, after iteration {iteration} of {trained}; no model was \
+             selected, because only models trained past the schedules' {schedule_iterations} \
+             iterations (at the final sparsity) are eligible"
+        ),
+    }
+}
+
+/// What was exported, said plainly: all test tasks, some (which were refused), or none, with
+/// the likely cause when the model is from before the end of the schedules (`selected` false):
+/// such a selector keeps almost every path, and the formula is refused as too large or does
+/// not verify. Each refusal's own reason is printed on its task's line above.
+fn export_line(
+    n_tasks: usize,
+    exported: &[usize],
+    refused: &[(usize, String)],
+    selected: bool,
+) -> String {
+    let cause = if selected {
+        "the reason of each is on its line above"
+    } else {
+        "the reason of each is on its line above; the model is from before the schedules' end, \
+         where the selector still keeps almost every path: train longer (--iterations)"
+    };
+    let list = |ks: &[usize]| {
+        ks.iter()
+            .map(usize::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let refused_ks: Vec<usize> = refused.iter().map(|(k, _)| *k).collect();
+    if refused.is_empty() {
+        format!("exported: all {n_tasks} test tasks")
+    } else if exported.is_empty() {
+        format!(
+            "exported: nothing; the export of every one of the {n_tasks} test tasks was refused ({cause})"
+        )
+    } else {
+        format!(
+            "exported: {} of {n_tasks} test tasks; refused: test task{} {} ({cause})",
+            exported.len(),
+            if refused.len() == 1 { "" } else { "s" },
+            list(&refused_ks)
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_summary_says_plainly_what_was_exported_and_why_not() {
+        let why = |k| (k, "refused".to_string());
+        assert_eq!(
+            export_line(3, &[0, 1, 2], &[], true),
+            "exported: all 3 test tasks"
+        );
+        let none = export_line(2, &[], &[why(0), why(1)], false);
+        assert!(
+            none.starts_with(
+                "exported: nothing; the export of every one of the 2 test tasks was refused"
+            ),
+            "{none}"
+        );
+        assert!(none.contains("train longer (--iterations)"), "{none}");
+        let some = export_line(4, &[0, 2], &[why(1), why(3)], true);
+        assert!(
+            some.starts_with("exported: 2 of 4 test tasks; refused: test tasks 1, 3 ("),
+            "{some}"
+        );
+        assert!(!some.contains("train longer"), "{some}");
+        assert!(export_line(2, &[1], &[why(0)], true).contains("refused: test task 0 ("));
+    }
+
+    #[test]
+    fn the_summary_names_the_iteration_of_the_model() {
+        let best = BestModel {
+            iteration: 38,
+            train_return: 200.0,
+            test_return: 199.5,
+        };
+        let line = model_line(38, 40, Some(&best), 30);
+        assert!(
+            line.starts_with("model: the run's selected model, after iteration 38 of 40"),
+            "{line}"
+        );
+        assert!(line.contains("200.00") && line.contains("199.50"), "{line}");
+        let line = model_line(2, 2, None, 30);
+        assert!(
+            line.starts_with(
+                "model: the newest checkpoint, after iteration 2 of 2; no model was selected"
+            ),
+            "{line}"
+        );
+        assert!(line.contains("30 iterations"), "{line}");
     }
 }
