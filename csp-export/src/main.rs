@@ -11,6 +11,7 @@ use csp_export::stats::{self, TaskStats};
 use csp_export::verify::DEFAULT_TOLERANCE;
 use csp_export::{context, reprint};
 use csp_train::CspModel;
+use csp_train::fsutil::write_atomic;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -448,35 +449,6 @@ fn model_obs_names(model: &CspModel) -> Vec<String> {
     csp_envs::family(model.family())
         .map(|f| f.spec().obs_names)
         .unwrap_or_default()
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
-/// `path` holds either its old content or all of the new one.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| anyhow!("{}: not a file name", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| -> Result<()> {
-        let mut f =
-            std::fs::File::create(&tmp).with_context(|| format!("writing {}", path.display()))?;
-        f.write_all(bytes)
-            .and_then(|()| f.sync_all())
-            .with_context(|| format!("writing {}", path.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 /// Writes the whole output to stdout at once (after everything has succeeded).

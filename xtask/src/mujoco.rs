@@ -24,7 +24,7 @@
 use anyhow::{Context, Result, bail};
 use sha2::{Digest, Sha256};
 use std::fs;
-use std::io::Read;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -85,7 +85,16 @@ pub fn ensure_mujoco(repo_root: &Path) -> Result<PathBuf> {
     }
     let wheel_path = cached_wheel(wheel)?;
     install_from_wheel(&wheel_path, &ours)?;
-    write_atomic(&ours.join(STAMP_FILE), stamp.as_bytes())?;
+    // Written last and atomically: a stamp on disk means the whole install is there. xtask
+    // depends on no workspace crate (it runs before MuJoCo is in place), so tempfile does the
+    // temporary-and-rename here rather than csp-train's `fsutil::write_atomic`.
+    let mut tmp = tempfile::NamedTempFile::new_in(&ours)
+        .with_context(|| format!("creating a temporary file in {}", ours.display()))?;
+    tmp.write_all(stamp.as_bytes())
+        .with_context(|| format!("writing {}", tmp.path().display()))?;
+    let stamp_path = ours.join(STAMP_FILE);
+    tmp.persist(&stamp_path)
+        .with_context(|| format!("writing {}", stamp_path.display()))?;
     eprintln!("MuJoCo {MUJOCO_VERSION} installed in {}", ours.display());
     Ok(ours)
 }
@@ -315,12 +324,6 @@ fn install_from_wheel(wheel: &Path, lib_dir: &Path) -> Result<()> {
         .with_context(|| format!("creating symlink {}", tmp_link.display()))?;
     fs::rename(&tmp_link, &link).with_context(|| format!("creating {}", link.display()))?;
     Ok(())
-}
-
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
 fn sha256_file(path: &Path) -> Result<String> {
