@@ -1,19 +1,28 @@
-//! The critics' fused element-wise steps against candle's operators, side by side.
+//! The fused CPU operations against candle's operators and autograd, side by side.
 //!
 //! ```text
 //! cargo bench -p csp-train --bench fused
 //! ```
 //!
-//! One hidden layer of a paper-size critic on a meta-batch (10 x 256 = 2560 rows, 300 wide):
-//! forward `relu(x W + b)` and backward `(g W^T) * sign(x)`, each written with candle's
-//! operators and with [`csp_train::fused`]. The two forms alternate in rounds and the medians
-//! of the rounds are compared, so a slow spell of the shared machine hits both. Threads and
-//! allocator are the `csp-train` binary's: products on `RAYON_NUM_THREADS`, element-wise ops
-//! on one thread (`CANDLE_NUM_THREADS=1` unless set).
+//! * One hidden layer of a paper-size critic on a meta-batch (10 x 256 = 2560 rows, 300
+//!   wide): forward `relu(x W + b)` and backward `(g W^T) * sign(x)`, each written with
+//!   candle's operators and with [`csp_train::fused`] (results equal to the bit).
+//! * The symbolic network's forward and backward pass (`csp_train::symbolic::kernel`) at the
+//!   CPU setting's actor-loss sizes of lunar lander (architecture A, 8 inputs, 2 mask samples
+//!   x 10 tasks x 2 actions) and Half-Cheetah-vel (architecture B, 20 inputs, 2 x 16 x 6), 128
+//!   states per task: the weight gradient of `sum(f * r) + penalty`, through autograd and
+//!   through the fused operation.
+//!
+//! The two forms alternate in rounds and the medians of the rounds are compared, so a slow
+//! spell of the shared machine hits both. Threads and allocator are the `csp-train` binary's:
+//! products on `RAYON_NUM_THREADS`, element-wise ops on one thread (`CANDLE_NUM_THREADS=1`
+//! unless set).
 
 use anyhow::Result;
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Device, Tensor, Var};
+use csp_runtime::SymbolicArch;
 use csp_train::fused::{bias_relu, relu_grad};
+use csp_train::symbolic::network::SymbolicNet;
 use std::time::Instant;
 
 /// The allocator of the `csp-train` binary (`csp_train::allocator`).
@@ -26,7 +35,7 @@ const ROUNDS: usize = 31;
 const CALLS: usize = 20;
 
 /// Milliseconds per call of `f`, timed over `CALLS` calls.
-fn time(mut f: impl FnMut() -> Result<Tensor>) -> Result<f64> {
+fn time(f: &dyn Fn() -> Result<Tensor>) -> Result<f64> {
     let t0 = Instant::now();
     for _ in 0..CALLS {
         std::hint::black_box(f()?);
@@ -83,6 +92,64 @@ fn main() -> Result<()> {
             0.0,
             "{name_b} differs from {name_a}"
         );
+        compare(name_a, a, name_b, b)?;
+    }
+    symbolic_network(
+        "lunar lander",
+        SymbolicArch::architecture_a(8),
+        (2 * 10, 10, 2),
+    )?;
+    symbolic_network(
+        "Half-Cheetah-vel",
+        SymbolicArch::architecture_b(20),
+        (2 * 16, 16, 6),
+    )?;
+    Ok(())
+}
+
+/// The weight gradient of `sum(f * r) + penalty` of `samples_tasks x actions` networks on
+/// `tasks` sets of 128 states, through autograd and through the fused operation.
+fn symbolic_network(
+    name: &str,
+    arch: SymbolicArch,
+    (samples_tasks, tasks, actions): (usize, usize, usize),
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let (g, batch) = (samples_tasks * actions, 128);
+    let w = Var::from_tensor(&Tensor::randn(0f32, 0.5, (g, arch.n_weights()), &dev)?)?;
+    let b = Tensor::randn(0f32, 0.5, (g, arch.n_biases()), &dev)?;
+    let x = Tensor::randn(0f32, 1.0, (tasks, arch.n_inputs(), batch), &dev)?;
+    let r = Tensor::randn(0f32, 1.0, (g, batch), &dev)?;
+    let grad = |net: &SymbolicNet| -> Result<Tensor> {
+        let out = net.forward_grouped(w.as_tensor(), &b, &x, actions, true)?;
+        let loss = ((&out.f * &r)?.sum_all()? + out.penalty_sum.expect("asked for"))?;
+        Ok(loss
+            .backward()?
+            .get(w.as_tensor())
+            .expect("a gradient")
+            .clone())
+    };
+    let autograd = SymbolicNet::new(&arch).autograd_only();
+    let fused = SymbolicNet::new(&arch);
+    let (a, f) = (grad(&autograd)?, grad(&fused)?);
+    let scale = a.abs()?.max_all()?.to_scalar::<f32>()?;
+    let diff = (&a - &f)?.abs()?.max_all()?.to_scalar::<f32>()?;
+    println!(
+        "symbolic network, {name}: {g} networks x {batch} states, forward + backward, f32 \
+         (largest gradient difference {:.1e} of the largest gradient)",
+        diff / scale
+    );
+    compare("autograd", &|| grad(&autograd), "fused", &|| grad(&fused))
+}
+
+/// Times `a` and `b` in alternating rounds and prints their medians.
+fn compare(
+    name_a: &str,
+    a: &dyn Fn() -> Result<Tensor>,
+    name_b: &str,
+    b: &dyn Fn() -> Result<Tensor>,
+) -> Result<()> {
+    {
         let (mut ta, mut tb) = (Vec::new(), Vec::new());
         for _ in 0..ROUNDS {
             ta.push(time(a)?);
@@ -91,7 +158,7 @@ fn main() -> Result<()> {
         let (ma, mb) = (median(&mut ta), median(&mut tb));
         println!("  {name_a:<22} {ma:7.3} ms");
         println!(
-            "  {name_b:<22} {mb:7.3} ms   candle / fused = {:.2}",
+            "  {name_b:<22} {mb:7.3} ms   {name_a} / {name_b} = {:.2}",
             ma / mb
         );
     }

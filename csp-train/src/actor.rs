@@ -311,7 +311,7 @@ impl SymbolicActor {
         reg: &RegWeights,
         l0_target: f64,
     ) -> Result<ActorOut> {
-        let (t, b, n) = obs.dims3()?;
+        let (t, b, _) = obs.dims3()?;
         let a = self.action_dim;
         let arch = self.net.arch();
         let (nw, nb) = (arch.n_weights(), arch.n_biases());
@@ -348,13 +348,9 @@ impl SymbolicActor {
             .unsqueeze(0)?
             .broadcast_as((s, t, a, nb))?
             .reshape((g, nb))?;
-        let x0 = obs
-            .transpose(1, 2)?
-            .unsqueeze(0)?
-            .unsqueeze(2)?
-            .broadcast_as((s, t, a, n, b))?
-            .reshape((g, n, b))?;
-        let out = self.net.forward(&weights, &biases, &x0, track)?;
+        // [T, n, B]: group (sample, task, action) reads its task's states.
+        let x = obs.transpose(1, 2)?.contiguous()?;
+        let out = self.net.forward_grouped(&weights, &biases, &x, a, track)?;
         let mean = out
             .f
             .reshape((s, t, a, b))?

@@ -3,10 +3,19 @@
 //!
 //! candle-nn's `AdamW` keeps its moments private, so a resumed run could not continue exactly;
 //! this one stores `m` and `v` per parameter name and the step count, and restores them.
+//!
+//! On the CPU an update is three in-place passes over each parameter's `f32` buffers
+//! ([`MomentUpdate`], [`ParamUpdate`]) instead of a dozen tensor operations that each allocate
+//! a parameter-sized buffer: Half-Cheetah-vel's 1.2 million actor parameters took 10 ms per
+//! step that way. The passes do candle's arithmetic element by element (candle's scalar
+//! affine is `v * mul + add` in the tensor's type), so the result is the same to the bit
+//! (tested against the tensor operations, which the other devices use).
 
 use crate::params::HostTensors;
 use anyhow::{Result, bail};
-use candle_core::{Tensor, Var, backprop::GradStore};
+use candle_core::{
+    CpuStorage, DType, InplaceOp2, InplaceOp3, Layout, Tensor, Var, backprop::GradStore,
+};
 
 /// Adam over a fixed, named set of parameters.
 #[derive(Debug)]
@@ -20,16 +29,21 @@ pub struct Adam {
     params: Vec<(String, Var)>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
+    /// Whether CPU `f32` parameters take the in-place passes (always, outside tests).
+    cpu_in_place: bool,
 }
 
 impl Adam {
     /// PyTorch's defaults: betas (0.9, 0.999), eps 1e-8. `name` prefixes the state in checkpoints.
     pub fn new(name: &str, params: Vec<(String, Var)>, lr: f64) -> Result<Self> {
-        let m = params
-            .iter()
-            .map(|(_, v)| v.as_tensor().zeros_like())
-            .collect::<candle_core::Result<Vec<_>>>()?;
-        let v = m.clone();
+        // Two allocations, not a clone: the CPU update writes the moments in place.
+        let zeros = || {
+            params
+                .iter()
+                .map(|(_, v)| v.as_tensor().zeros_like())
+                .collect::<candle_core::Result<Vec<_>>>()
+        };
+        let (m, v) = (zeros()?, zeros()?);
         Ok(Self {
             name: name.to_string(),
             lr,
@@ -40,6 +54,7 @@ impl Adam {
             params,
             m,
             v,
+            cpu_in_place: true,
         })
     }
 
@@ -68,6 +83,34 @@ impl Adam {
         let step_size = self.lr / bc1;
         let sqrt_bc2 = bc2.sqrt();
         for (i, g) in grads.iter().enumerate() {
+            let var = &self.params[i].1;
+            if self.cpu_in_place && in_place(var.as_tensor(), &self.m[i], &self.v[i], g.as_ref()) {
+                let g = g.as_ref().map(Tensor::contiguous).transpose()?;
+                let moment = |beta: f64, square: bool| MomentUpdate {
+                    beta: beta as f32,
+                    one_minus_beta: (1.0 - beta) as f32,
+                    square,
+                };
+                match &g {
+                    Some(g) => {
+                        self.m[i].inplace_op2(g, &moment(self.beta1, false))?;
+                        self.v[i].inplace_op2(g, &moment(self.beta2, true))?;
+                    }
+                    None => {
+                        // `m * beta` alone, as `m * beta + 0 * (1 - beta)` would add a zero.
+                        self.m[i] = (&self.m[i] * self.beta1)?;
+                        self.v[i] = (&self.v[i] * self.beta2)?;
+                    }
+                }
+                let update = ParamUpdate {
+                    inv_sqrt_bc2: (1.0 / sqrt_bc2) as f32,
+                    eps: self.eps as f32,
+                    step_size: step_size as f32,
+                };
+                var.as_tensor()
+                    .inplace_op3(&self.m[i], &self.v[i], &update)?;
+                continue;
+            }
             let (m, v) = match g {
                 Some(g) => (
                     ((&self.m[i] * self.beta1)? + (g * (1.0 - self.beta1))?)?,
@@ -79,13 +122,20 @@ impl Adam {
             // not, or every step's graph would stay alive through them.
             let (m, v) = (m.detach(), v.detach());
             let denom = ((v.sqrt()? / sqrt_bc2)? + self.eps)?;
-            let var = &self.params[i].1;
             let update = ((&m / &denom)? * step_size)?;
             var.set(&(var.as_detached_tensor() - update)?.detach())?;
             self.m[i] = m;
             self.v[i] = v;
         }
         Ok(())
+    }
+
+    /// This optimizer updating through tensor operations on every device (the reference the
+    /// CPU's in-place passes are tested against).
+    #[cfg(test)]
+    fn with_tensor_ops(mut self) -> Self {
+        self.cpu_in_place = false;
+        self
     }
 
     /// [`Adam::step`] with gradients looked up in an autograd [`GradStore`].
@@ -127,6 +177,99 @@ impl Adam {
             }
         }
         self.step = step;
+        Ok(())
+    }
+}
+
+/// Whether the in-place CPU passes take this parameter: every tensor contiguous `f32` on the
+/// CPU, of one shape.
+fn in_place(p: &Tensor, m: &Tensor, v: &Tensor, g: Option<&Tensor>) -> bool {
+    let ok = |t: &Tensor| {
+        t.device().is_cpu() && t.dtype() == DType::F32 && t.is_contiguous() && t.dims() == p.dims()
+    };
+    ok(p)
+        && ok(m)
+        && ok(v)
+        && g.is_none_or(|g| g.device().is_cpu() && g.dtype() == DType::F32 && g.dims() == p.dims())
+}
+
+/// `m = m * beta + g * (1 - beta)` (or with `g * g`), in place.
+struct MomentUpdate {
+    beta: f32,
+    one_minus_beta: f32,
+    square: bool,
+}
+
+fn f32_mut<'a>(s: &'a mut CpuStorage, l: &Layout) -> candle_core::Result<&'a mut [f32]> {
+    match (s, l.contiguous_offsets()) {
+        (CpuStorage::F32(d), Some((a, b))) => Ok(&mut d[a..b]),
+        _ => candle_core::bail!("adam: expected a contiguous f32 tensor"),
+    }
+}
+
+fn f32_ref<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+    match (s, l.contiguous_offsets()) {
+        (CpuStorage::F32(d), Some((a, b))) => Ok(&d[a..b]),
+        _ => candle_core::bail!("adam: expected a contiguous f32 tensor"),
+    }
+}
+
+impl InplaceOp2 for MomentUpdate {
+    fn name(&self) -> &'static str {
+        "adam-moment"
+    }
+
+    fn cpu_fwd(
+        &self,
+        m: &mut CpuStorage,
+        ml: &Layout,
+        g: &CpuStorage,
+        gl: &Layout,
+    ) -> candle_core::Result<()> {
+        let (m, g) = (f32_mut(m, ml)?, f32_ref(g, gl)?);
+        let (b, ob) = (self.beta, self.one_minus_beta);
+        // candle: `m * beta` is affine(beta, 0), `g * (1 - beta)` affine(1 - beta, 0).
+        if self.square {
+            for (m, &g) in m.iter_mut().zip(g) {
+                *m = (*m * b + 0.0) + ((g * g) * ob + 0.0);
+            }
+        } else {
+            for (m, &g) in m.iter_mut().zip(g) {
+                *m = (*m * b + 0.0) + (g * ob + 0.0);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `p = p - (m / (sqrt(v) / sqrt(bc2) + eps)) * step_size`, in place.
+struct ParamUpdate {
+    inv_sqrt_bc2: f32,
+    eps: f32,
+    step_size: f32,
+}
+
+impl InplaceOp3 for ParamUpdate {
+    fn name(&self) -> &'static str {
+        "adam-update"
+    }
+
+    fn cpu_fwd(
+        &self,
+        p: &mut CpuStorage,
+        pl: &Layout,
+        m: &CpuStorage,
+        ml: &Layout,
+        v: &CpuStorage,
+        vl: &Layout,
+    ) -> candle_core::Result<()> {
+        let (p, m, v) = (f32_mut(p, pl)?, f32_ref(m, ml)?, f32_ref(v, vl)?);
+        for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
+            // candle: `/ sqrt_bc2` is affine(1 / sqrt_bc2, 0), `+ eps` affine(1, eps),
+            // `* step_size` affine(step_size, 0).
+            let denom = (v.sqrt() * self.inv_sqrt_bc2 + 0.0) * 1.0 + self.eps;
+            *p -= (m / denom) * self.step_size + 0.0;
+        }
         Ok(())
     }
 }
@@ -173,6 +316,44 @@ mod tests {
         for (g, w) in got.iter().zip(want) {
             assert!((g - w).abs() < 1e-5, "{got:?} vs {want:?}");
         }
+    }
+
+    #[test]
+    fn in_place_updates_equal_the_tensor_operations_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let dev = Device::Cpu;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut random = |n: usize, s: f32| -> Vec<f32> {
+            (0..n).map(|_| s * rng.random_range(-1.0f32..1.0)).collect()
+        };
+        let p0 = random(257, 1.0);
+        let grads: Vec<Vec<f32>> = (0..5).map(|k| random(257, 10f32.powi(k - 3))).collect();
+        let run = |fast: bool| {
+            let p = Var::from_slice(&p0, (257,), &dev).unwrap();
+            let q = Var::from_slice(&p0[..7], (7,), &dev).unwrap();
+            let opt = Adam::new("o", vec![("p".into(), p.clone()), ("q".into(), q)], 3e-4);
+            let mut opt = if fast {
+                opt.unwrap()
+            } else {
+                opt.unwrap().with_tensor_ops()
+            };
+            for (k, g) in grads.iter().enumerate() {
+                let g = Tensor::from_slice(g, (257,), &dev).unwrap();
+                // The second parameter gets no gradient every other step.
+                let gq = (k % 2 == 0).then(|| g.narrow(0, 0, 7).unwrap());
+                opt.step(&[Some(g), gq]).unwrap();
+            }
+            (
+                p.as_tensor().to_vec1::<f32>().unwrap(),
+                opt.state().unwrap(),
+            )
+        };
+        let (fast, fast_state) = run(true);
+        let (reference, reference_state) = run(false);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast), bits(&reference));
+        assert_eq!(fast_state, reference_state);
+        assert_ne!(fast, p0);
     }
 
     #[test]

@@ -20,11 +20,18 @@
 //! come first, then all second arguments, and so on, so each argument of the run is one
 //! contiguous block of rows of `h`. The reordering is internal; inputs and outputs use the
 //! runtime's layout.
+//!
+//! That is the *autograd path*, which runs on any device. On the CPU the same pass runs as one
+//! fused operation with a hand-written backward ([`super::kernel`]), which is several times
+//! cheaper on the CPU setting's sizes; [`SymbolicNet::autograd_only`] keeps the autograd path
+//! (for comparisons and tests).
 
+use super::kernel::{self, Plan};
 use super::ops::{apply, penalty_sum};
 use anyhow::{Result, bail};
-use candle_core::{Device, Tensor};
+use candle_core::{DType, Device, Tensor};
 use csp_runtime::{Op, SymbolicArch};
+use std::sync::Arc;
 
 /// A run of consecutive equal operators in one layer.
 #[derive(Clone, Debug)]
@@ -52,6 +59,10 @@ pub struct SymbolicNet {
     /// `reordered[k] = flat[weight_order[k]]`.
     weight_order: Vec<u32>,
     bias_order: Vec<u32>,
+    /// The fused CPU operation's view of the architecture.
+    plan: Arc<Plan>,
+    /// Whether CPU forward passes use the fused operation (true unless [`Self::autograd_only`]).
+    fused: bool,
 }
 
 /// The result of a forward pass.
@@ -120,7 +131,23 @@ impl SymbolicNet {
             layers,
             weight_order,
             bias_order,
+            plan: Arc::new(Plan::new(arch)),
+            fused: true,
         }
+    }
+
+    /// This network evaluated with candle's tensor operations and autograd on every device
+    /// (the reference the fused CPU operation is compared against).
+    pub fn autograd_only(mut self) -> Self {
+        self.fused = false;
+        self
+    }
+
+    /// Whether a forward pass on `weights` runs the fused CPU operation.
+    fn uses_fused(&self, weights: &Tensor) -> bool {
+        self.fused
+            && weights.device().is_cpu()
+            && matches!(weights.dtype(), DType::F32 | DType::F64)
     }
 
     pub fn arch(&self) -> &SymbolicArch {
@@ -130,6 +157,56 @@ impl SymbolicNet {
     /// Evaluates `G` networks: `weights: [G, n_weights]` (already masked), `biases:
     /// [G, n_biases]`, inputs `x0: [G, n_inputs, B]`. All three must have the same dtype.
     pub fn forward(
+        &self,
+        weights: &Tensor,
+        biases: &Tensor,
+        x0: &Tensor,
+        with_penalty: bool,
+    ) -> Result<SymbolicOutput> {
+        self.forward_grouped(weights, biases, x0, 1, with_penalty)
+    }
+
+    /// [`Self::forward`] with inputs shared between groups: `x: [X, n_inputs, B]`, group `g`
+    /// reading `x[(g / inner) % X]` (the actor's `S x T x A` groups on `T` tasks' states use
+    /// `inner = A`), without copying them per group.
+    pub fn forward_grouped(
+        &self,
+        weights: &Tensor,
+        biases: &Tensor,
+        x: &Tensor,
+        inner: usize,
+        with_penalty: bool,
+    ) -> Result<SymbolicOutput> {
+        let (g, _) = weights.dims2()?;
+        let (sets, n, batch) = x.dims3()?;
+        if inner == 0 || g % (inner * sets) != 0 {
+            bail!(
+                "symbolic network: {g} groups cannot read {sets} input sets {inner} groups at a time"
+            );
+        }
+        if self.uses_fused(weights) {
+            let out = kernel::forward(&self.plan, weights, biases, x, inner, with_penalty)?;
+            let f = out.narrow(1, 0, batch)?;
+            let penalty_sum = if with_penalty {
+                Some(out.narrow(1, batch, 1)?.sum_all()?)
+            } else {
+                None
+            };
+            return Ok(SymbolicOutput { f, penalty_sum });
+        }
+        let x0 = if inner == 1 && sets == g {
+            x.clone()
+        } else {
+            x.unsqueeze(0)?
+                .unsqueeze(2)?
+                .broadcast_as((g / (inner * sets), sets, inner, n, batch))?
+                .reshape((g, n, batch))?
+        };
+        self.forward_autograd(weights, biases, &x0, with_penalty)
+    }
+
+    /// The autograd path of [`Self::forward`].
+    fn forward_autograd(
         &self,
         weights: &Tensor,
         biases: &Tensor,
