@@ -7,7 +7,8 @@
 //! (`csp-runtime/m4f-bench`, whose actions must equal the host's bit for bit). Setup it needs
 //! is done here too: the MuJoCo library is fetched first (`cargo xtask mujoco`), the
 //! bare-metal target is added with rustup when it is missing, and QEMU is installed with
-//! apt-get when it is missing and the user is root.
+//! apt-get when it is missing and the user is root; `--no-install` leaves both alone (the
+//! steps that need them are then skipped with a warning).
 
 use anyhow::{Context, Result, bail};
 use std::path::Path;
@@ -34,6 +35,8 @@ const M4F_BENCH_MANIFEST: &str = "csp-runtime/m4f-bench/Cargo.toml";
 pub struct Options {
     /// Skip `cargo fmt --check` and clippy (for a quick local test run).
     pub skip_lints: bool,
+    /// Install nothing outside the repository: no `rustup target add`, no `apt-get`.
+    pub no_install: bool,
 }
 
 pub fn run(root: &Path, opts: &Options) -> Result<()> {
@@ -76,8 +79,9 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
             &[("RUSTDOCFLAGS", "-D warnings")],
         )
     })?;
-    step("no_std builds", || no_std_builds(root))?;
-    step("Cortex-M4F under QEMU", || cortex_m4f_run(root))?;
+    let install = !opts.no_install;
+    step("no_std builds", || no_std_builds(root, install))?;
+    step("Cortex-M4F under QEMU", || cortex_m4f_run(root, install))?;
     println!(
         "\nall checks passed in {:.1} min",
         started.elapsed().as_secs_f64() / 60.0
@@ -87,8 +91,8 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
 
 /// Builds each `no_std` crate for the host (a `#![no_std]` crate with its own panic handler
 /// fails there if `std` slips in) and for the bare-metal target (where `std` does not exist).
-fn no_std_builds(root: &Path) -> Result<()> {
-    let have_target = ensure_target(BARE_METAL_TARGET);
+fn no_std_builds(root: &Path, install: bool) -> Result<()> {
+    let have_target = ensure_target(BARE_METAL_TARGET, install);
     for manifest in NO_STD_CRATES {
         if !root.join(manifest).is_file() {
             bail!("{manifest} is missing");
@@ -121,12 +125,12 @@ fn no_std_builds(root: &Path) -> Result<()> {
 /// Runs `csp-runtime/m4f-bench/run.sh`: csp-runtime's evaluators and the generated Rust on
 /// QEMU's Cortex-M4F, which fail unless their actions equal the host's bit for bit (and
 /// print instruction counts). Skipped, with a warning, where the target or QEMU cannot be had.
-fn cortex_m4f_run(root: &Path) -> Result<()> {
-    if !ensure_target(BARE_METAL_TARGET) {
+fn cortex_m4f_run(root: &Path, install: bool) -> Result<()> {
+    if !ensure_target(BARE_METAL_TARGET, install) {
         println!("warning: no {BARE_METAL_TARGET} target: the Cortex-M4F run is skipped");
         return Ok(());
     }
-    if !ensure_qemu() {
+    if !ensure_qemu(install) {
         println!(
             "warning: qemu-system-arm is not installed and could not be (apt-get, as root): \
              the Cortex-M4F run is skipped"
@@ -146,9 +150,9 @@ fn cortex_m4f_run(root: &Path) -> Result<()> {
     Ok(())
 }
 
-/// True when `qemu-system-arm` runs, installing Debian's package first if it is missing and
-/// apt-get can be used (root).
-fn ensure_qemu() -> bool {
+/// True when `qemu-system-arm` runs, installing Debian's package first if it is missing,
+/// `install` allows it and apt-get can be used (root).
+fn ensure_qemu(install: bool) -> bool {
     let runs = || {
         Command::new("qemu-system-arm")
             .arg("--version")
@@ -157,6 +161,9 @@ fn ensure_qemu() -> bool {
     };
     if runs() {
         return true;
+    }
+    if !install {
+        return false;
     }
     let root = Command::new("id")
         .arg("-u")
@@ -184,8 +191,8 @@ fn ensure_qemu() -> bool {
     (apt(&install) || (apt(&["update", "-q"]) && apt(&install))) && runs()
 }
 
-/// True when `target` is installed, adding it with rustup if needed.
-fn ensure_target(target: &str) -> bool {
+/// True when `target` is installed, adding it with rustup if needed and `install` allows it.
+fn ensure_target(target: &str, install: bool) -> bool {
     let installed = Command::new("rustup")
         .args(["target", "list", "--installed"])
         .output()
@@ -196,11 +203,12 @@ fn ensure_target(target: &str) -> bool {
         })
         .unwrap_or(false);
     installed
-        || Command::new("rustup")
-            .args(["target", "add", target])
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false)
+        || install
+            && Command::new("rustup")
+                .args(["target", "add", target])
+                .status()
+                .map(|s| s.success())
+                .unwrap_or(false)
 }
 
 fn step(name: &str, f: impl FnOnce() -> Result<()>) -> Result<()> {

@@ -15,14 +15,18 @@ const HELP: &str = "\
 cargo xtask <command>
 
 Commands:
-  test [--skip-lints]    The whole test suite, exactly what CI (.ci/run) runs: fetch MuJoCo,
+  test [--skip-lints] [--no-install]
+                         The whole test suite, exactly what CI (.ci/run) runs: fetch MuJoCo,
                          cargo fmt --check, clippy -D warnings, every crate's tests with all
                          six families compiled in, rustdoc -D warnings, the no_std builds
                          of the runtime and the bare-metal controller (host and
                          thumbv7em-none-eabihf), and csp-runtime on QEMU's Cortex-M4F
                          (csp-runtime/m4f-bench/run.sh; its actions must equal the host's;
                          QEMU is installed with apt-get when missing and run as root).
-                         --skip-lints leaves out fmt and clippy.
+                         --skip-lints leaves out fmt and clippy. --no-install adds no rustup
+                         target and installs no QEMU (the steps needing them are skipped).
+                         CSP_SKIP_LATEX_CHECK=1 skips the LaTeX parser checks (their
+                         latex2mathml virtualenv and KaTeX npm install under target/).
   mujoco [--print-dir]   Fetch MuJoCo 3.17.0 (the C library that csp-envs' `mujoco` feature
                          links) from PyPI's pinned `mujoco` wheel with `python3 -m pip`, verify
                          its SHA-256, cache the wheel in ~/.cache/csp (or $CSP_CACHE_DIR) and
@@ -76,6 +80,7 @@ fn run() -> Result<()> {
             for a in &args[1..] {
                 match a.as_str() {
                     "--skip-lints" => opts.skip_lints = true,
+                    "--no-install" => opts.no_install = true,
                     "-h" | "--help" => {
                         print!("{HELP}");
                         return Ok(());
