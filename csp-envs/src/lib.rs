@@ -88,6 +88,26 @@ pub struct EnvSpec {
     pub horizon: usize,
 }
 
+impl EnvSpec {
+    /// An environment description with `obs_dim` unbounded observations named `x0, x1, ...`,
+    /// `action_dim` actions in `[-1, 1]` and 200-step episodes: what benchmarks and tests of
+    /// the learner on synthetic data need.
+    pub fn unbounded(name: &'static str, obs_dim: usize, action_dim: usize) -> Self {
+        Self {
+            name,
+            obs_dim,
+            action_dim,
+            obs_names: (0..obs_dim).map(|i| format!("x{i}")).collect(),
+            obs_latex: (0..obs_dim).map(|i| format!("x_{i}")).collect(),
+            obs_low: vec![f64::NEG_INFINITY; obs_dim],
+            obs_high: vec![f64::INFINITY; obs_dim],
+            action_low: vec![-1.0; action_dim],
+            action_high: vec![1.0; action_dim],
+            horizon: 200,
+        }
+    }
+}
+
 /// One environment instance of a family.
 pub trait Env: Send {
     fn spec(&self) -> &EnvSpec;

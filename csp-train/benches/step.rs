@@ -24,10 +24,9 @@ use csp_train::agent::Agent;
 use csp_train::collect::{TaskBuffers, ZSource, collect};
 use csp_train::config::{PolicyKind, Setting, TrainConfig, family_defaults};
 use csp_train::noise::Noise;
-use csp_train::replay::Step;
 use csp_train::sac::{PhaseTimes, StepBatch, StepParams};
 use csp_train::schedule;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
@@ -39,43 +38,6 @@ static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Alloca
 /// PyTorch ms per step (1 thread, 2 threads), spec section 10.
 const TORCH_CARTPOLE: (f64, f64) = (282.0, 212.0);
 const TORCH_HOPPER: (f64, f64) = (609.0, 399.0);
-
-fn spec(obs: usize, act: usize) -> EnvSpec {
-    EnvSpec {
-        name: "bench",
-        obs_dim: obs,
-        action_dim: act,
-        obs_names: (0..obs).map(|i| format!("x{i}")).collect(),
-        obs_latex: (0..obs).map(|i| format!("x_{i}")).collect(),
-        obs_low: vec![f64::NEG_INFINITY; obs],
-        obs_high: vec![f64::INFINITY; obs],
-        action_low: vec![-1.0; act],
-        action_high: vec![1.0; act],
-        horizon: 200,
-    }
-}
-
-fn random_buffers(tasks: usize, obs: usize, act: usize, rng: &mut ChaCha8Rng) -> TaskBuffers {
-    let mut b = TaskBuffers::new(tasks, obs, act, 10_000);
-    for t in 0..tasks {
-        for _ in 0..1000 {
-            let o: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let n: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let a: Vec<f32> = (0..act).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let s = Step {
-                obs: &o,
-                action: &a,
-                reward: rng.random_range(-1.0..1.0),
-                next_obs: &n,
-                terminated: rng.random_bool(0.05),
-                truncated: false,
-            };
-            b.rl[t].push(&s);
-            b.enc[t].push(&s);
-        }
-    }
-    b
-}
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -99,9 +61,15 @@ fn bench_steps(
 ) -> Result<(f64, PhaseTimes, Flops)> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut agent = Agent::new(cfg, &spec(obs, act), &no_tasks(), &dev, &mut rng)?;
+    let mut agent = Agent::new(
+        cfg,
+        &EnvSpec::unbounded("bench", obs, act),
+        &no_tasks(),
+        &dev,
+        &mut rng,
+    )?;
     let flops = step_flops(cfg, &agent, obs, act);
-    let buffers = random_buffers(cfg.meta_batch.max(10), obs, act, &mut rng);
+    let buffers = TaskBuffers::random(cfg.meta_batch.max(10), obs, act, 1000, &mut rng);
     let layout = agent.model.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(cfg);
     let sched = schedule::at(

@@ -41,6 +41,37 @@ impl TaskBuffers {
                 .collect(),
         }
     }
+
+    /// Synthetic replay data for benchmarks and tests: `per_task` transitions per task in both
+    /// buffers, every number uniform in `[-1, 1]`, 5 % of them terminal.
+    pub fn random(
+        tasks: usize,
+        obs_dim: usize,
+        action_dim: usize,
+        per_task: usize,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let mut b = Self::new(tasks, obs_dim, action_dim, per_task.max(1));
+        let v = |n: usize, rng: &mut dyn RngCore| -> Vec<f32> {
+            (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+        };
+        for t in 0..tasks {
+            for _ in 0..per_task {
+                let (o, n, a) = (v(obs_dim, rng), v(obs_dim, rng), v(action_dim, rng));
+                let s = Step {
+                    obs: &o,
+                    action: &a,
+                    reward: rng.random_range(-1.0..1.0),
+                    next_obs: &n,
+                    terminated: rng.random_bool(0.05),
+                    truncated: false,
+                };
+                b.rl[t].push(&s);
+                b.enc[t].push(&s);
+            }
+        }
+        b
+    }
 }
 
 /// One finished episode.

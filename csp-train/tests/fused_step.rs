@@ -14,26 +14,10 @@ use csp_train::agent::Agent;
 use csp_train::collect::TaskBuffers;
 use csp_train::config::{Setting, family_defaults};
 use csp_train::noise::Noise;
-use csp_train::replay::Step;
 use csp_train::sac::{StepBatch, StepParams, StepStats};
 use csp_train::schedule;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-fn spec(obs: usize, act: usize) -> EnvSpec {
-    EnvSpec {
-        name: "fused-step",
-        obs_dim: obs,
-        action_dim: act,
-        obs_names: (0..obs).map(|i| format!("x{i}")).collect(),
-        obs_latex: (0..obs).map(|i| format!("x_{i}")).collect(),
-        obs_low: vec![f64::NEG_INFINITY; obs],
-        obs_high: vec![f64::INFINITY; obs],
-        action_low: vec![-1.0; act],
-        action_high: vec![1.0; act],
-        horizon: 200,
-    }
-}
 
 /// The first step's statistics and the agent's parameters after it, with the fused symbolic
 /// network or with autograd.
@@ -50,32 +34,27 @@ fn one_step(
         train: Vec::new(),
         test: Vec::new(),
     };
-    let mut agent = Agent::new(&cfg, &spec(obs, act), &tasks, &dev, &mut rng).unwrap();
+    let mut agent = Agent::new(
+        &cfg,
+        &EnvSpec::unbounded("fused-step", obs, act),
+        &tasks,
+        &dev,
+        &mut rng,
+    )
+    .unwrap();
     if !fused {
         let Actor::Symbolic(sym) = &mut agent.model.actor else {
             panic!("the CPU setting's actor is symbolic");
         };
         sym.net = sym.net.clone().autograd_only();
     }
-    let mut data = ChaCha8Rng::seed_from_u64(1);
-    let mut buffers = TaskBuffers::new(cfg.meta_batch, obs, act, 1000);
-    for t in 0..cfg.meta_batch {
-        for _ in 0..300 {
-            let mut v =
-                |n: usize| -> Vec<f32> { (0..n).map(|_| data.random_range(-1.0..1.0)).collect() };
-            let (o, a, n) = (v(obs), v(act), v(obs));
-            let s = Step {
-                obs: &o,
-                action: &a,
-                reward: data.random_range(-1.0..1.0),
-                next_obs: &n,
-                terminated: false,
-                truncated: false,
-            };
-            buffers.rl[t].push(&s);
-            buffers.enc[t].push(&s);
-        }
-    }
+    let buffers = TaskBuffers::random(
+        cfg.meta_batch,
+        obs,
+        act,
+        300,
+        &mut ChaCha8Rng::seed_from_u64(1),
+    );
     let layout = agent.model.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(&cfg);
     let sched = schedule::at(

@@ -19,59 +19,20 @@ use csp_train::collect::TaskBuffers;
 use csp_train::config::{Setting, family_defaults};
 use csp_train::noise::Noise;
 use csp_train::params::HostTensors;
-use csp_train::replay::Step;
 use csp_train::sac::{StepBatch, StepParams, StepStats};
 use csp_train::schedule;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// `benches/step.rs::spec`.
-fn spec(obs: usize, act: usize) -> EnvSpec {
-    EnvSpec {
-        name: "bench",
-        obs_dim: obs,
-        action_dim: act,
-        obs_names: (0..obs).map(|i| format!("x{i}")).collect(),
-        obs_latex: (0..obs).map(|i| format!("x_{i}")).collect(),
-        obs_low: vec![f64::NEG_INFINITY; obs],
-        obs_high: vec![f64::INFINITY; obs],
-        action_low: vec![-1.0; act],
-        action_high: vec![1.0; act],
-        horizon: 200,
-    }
-}
-
-/// `benches/step.rs::random_buffers`.
-fn random_buffers(tasks: usize, obs: usize, act: usize, rng: &mut ChaCha8Rng) -> TaskBuffers {
-    let mut b = TaskBuffers::new(tasks, obs, act, 10_000);
-    for t in 0..tasks {
-        for _ in 0..1000 {
-            let o: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let n: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let a: Vec<f32> = (0..act).map(|_| rng.random_range(-1.0..1.0)).collect();
-            let s = Step {
-                obs: &o,
-                action: &a,
-                reward: rng.random_range(-1.0..1.0),
-                next_obs: &n,
-                terminated: rng.random_bool(0.05),
-                truncated: false,
-            };
-            b.rl[t].push(&s);
-            b.enc[t].push(&s);
-        }
-    }
-    b
-}
 
 fn dump(case: &str, family: &str, obs: usize, act: usize, steps: usize, out: &Path) -> Result<()> {
     let cfg = family_defaults(family, Setting::Paper)?;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut agent = Agent::new(&cfg, &spec(obs, act), &csp_envs::TaskSet { train: Vec::new(), test: Vec::new() }, &dev, &mut rng)?;
-    let buffers = random_buffers(cfg.meta_batch.max(10), obs, act, &mut rng);
+    let mut agent = Agent::new(&cfg, &EnvSpec::unbounded("bench", obs, act), &csp_envs::TaskSet { train: Vec::new(), test: Vec::new() }, &dev, &mut rng)?;
+    let buffers = TaskBuffers::random(cfg.meta_batch.max(10), obs, act, 1000, &mut rng);
     let layout = agent.model.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(&cfg);
     let sched = schedule::at(
