@@ -21,7 +21,8 @@
 //!   parameters as points, the probe and variance ratio of z, own against foreign z).
 //! * [`digest`]: SHA-256 of files and tensors (integrity of checkpoints, which model a context
 //!   belongs to).
-//! * [`allocator`]: the training binary's memory allocator (mimalloc, kept memory).
+//! * [`allocator`]: the training binary's memory allocator (mimalloc, kept memory);
+//!   [`threads`]: the thread settings every binary applies first thing.
 
 pub mod ablation;
 pub mod actor;
@@ -51,6 +52,7 @@ pub mod sac;
 pub mod schedule;
 pub mod symbolic;
 pub mod task_space;
+pub mod threads;
 pub mod trainer;
 
 pub use context::{ContextFile, Transition, collect_context};

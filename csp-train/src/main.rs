@@ -143,28 +143,10 @@ struct ShowArgs {
     fields: ConfigOverrides,
 }
 
-/// Thread settings for candle, applied before any thread exists. Matrix products use
-/// `RAYON_NUM_THREADS` (default: all available cores; unset, candle re-reads /proc/cpuinfo on
-/// every product). Elementwise ops run on one thread (`CANDLE_NUM_THREADS=1`): candle's
-/// spinning barrier pool is slower than one thread on these tensor sizes, and much slower
-/// on a loaded machine. Values already in the environment win.
-fn set_thread_defaults() {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    for (key, value) in [
-        ("RAYON_NUM_THREADS", cores.to_string()),
-        ("CANDLE_NUM_THREADS", "1".to_string()),
-    ] {
-        if std::env::var_os(key).is_none() {
-            // SAFETY: called first thing in `main`, before any other thread is spawned, so no
-            // other thread can be reading the environment concurrently.
-            unsafe { std::env::set_var(key, value) };
-        }
-    }
-}
-
 fn main() {
     csp_train::allocator::keep_freed_memory();
-    set_thread_defaults();
+    // SAFETY: first thing in `main`, before any other thread exists.
+    unsafe { csp_train::threads::set_thread_defaults() };
     let cli = Cli::parse();
     let result = match cli.command {
         None => train(cli.train),

@@ -71,25 +71,9 @@ struct Args {
     quiet: bool,
 }
 
-/// Thread settings for candle, as `csp-train` sets them (see its README): matrix products on
-/// every core (`RAYON_NUM_THREADS`), elementwise ops on one (`CANDLE_NUM_THREADS=1`, candle's
-/// spinning pool is slower on these sizes). Values already in the environment win.
-fn set_thread_defaults() {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    for (key, value) in [
-        ("RAYON_NUM_THREADS", cores.to_string()),
-        ("CANDLE_NUM_THREADS", "1".to_string()),
-    ] {
-        if std::env::var_os(key).is_none() {
-            // SAFETY: called first thing in `main`, before any other thread exists, so nothing
-            // reads the environment concurrently.
-            unsafe { std::env::set_var(key, value) };
-        }
-    }
-}
-
 fn main() {
-    set_thread_defaults();
+    // SAFETY: first thing in `main`, before any other thread exists.
+    unsafe { csp_train::threads::set_thread_defaults() };
     let args = Args::parse();
     if let Err(e) = run(&args) {
         eprintln!(

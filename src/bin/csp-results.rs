@@ -94,18 +94,9 @@ struct Args {
     inference: Option<PathBuf>,
 }
 
-/// Thread defaults as csp-train's binary sets them (before any thread exists): elementwise
-/// candle ops on one thread, products on `RAYON_NUM_THREADS` (the matrix runs jobs with 1).
-fn set_thread_defaults() {
-    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
-        // SAFETY: called first thing in `main`, before any other thread is spawned, so no
-        // other thread can be reading the environment concurrently.
-        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
-    }
-}
-
 fn main() {
-    set_thread_defaults();
+    // SAFETY: first thing in `main`, before any other thread exists.
+    unsafe { csp_train::threads::set_thread_defaults() };
     let args = Args::parse();
     if let Err(e) = run(&args) {
         eprintln!("csp-results: error: {e:#}");
