@@ -3,12 +3,13 @@
 //! The trained network for a task is `SymbolicArch` + the weights and biases Phi(z) generated +
 //! the path-selection probabilities Psi(z) gave. Export uses the *deterministic* mask of the
 //! spec (section 3): a path (one weight) is kept iff its probability is above
-//! [`SELECT_THRESHOLD`] = 0.5. On top of that, a kept path whose weight is at most
-//! [`PruneOptions::min_weight`] in magnitude (default [`DEFAULT_MIN_WEIGHT`] = 1e-6) is dropped
-//! as negligible: its contribution `w * x` stays below 1e-5 as long as `|x| < 10`, the
-//! verification tolerance, and a weight that small is what an "off" path of a generator that
-//! does not output exact zeros looks like. Verification afterwards checks the whole formula
-//! against the masked network anyway, so a threshold that mattered would be caught.
+//! [`SELECT_THRESHOLD`](csp_runtime::arch::SELECT_THRESHOLD) = 0.5. On top of that, a kept
+//! path whose weight is at most [`PruneOptions::min_weight`] in magnitude (default
+//! [`DEFAULT_MIN_WEIGHT`] = 1e-6) is dropped as negligible: its contribution `w * x` stays
+//! below 1e-5 as long as `|x| < 10`, the verification tolerance, and a weight that small is
+//! what an "off" path of a generator that does not output exact zeros looks like.
+//! Verification afterwards checks the whole formula against the masked network anyway, so a
+//! threshold that mattered would be caught.
 //!
 //! The walk follows [`SymbolicArch::layer_layouts`], the same description the candle network
 //! is built from, so the wiring is never re-derived here:
@@ -21,10 +22,9 @@
 //! untrained network keeps ~95% of them): the tree size is computed on the DAG first and
 //! refused above [`PruneOptions::max_nodes`].
 
+use csp_runtime::arch::is_selected;
 use csp_runtime::{Expr, SymbolicArch};
 
-/// A path is selected iff its probability is above this (spec section 3, deterministic mask).
-pub const SELECT_THRESHOLD: f32 = 0.5;
 /// Default magnitude at or below which a selected path's weight counts as negligible.
 pub const DEFAULT_MIN_WEIGHT: f64 = 1e-6;
 /// Default limit on the number of tree nodes of one action's formula.
@@ -124,10 +124,10 @@ pub fn prune(
     check("biases", params.biases, arch.n_biases())?;
     check("probs", params.probs, arch.n_weights())?;
     let selected_paths: Vec<usize> = (0..arch.n_weights())
-        .filter(|&k| params.probs[k] > SELECT_THRESHOLD)
+        .filter(|&k| is_selected(params.probs[k]))
         .collect();
     let active = |k: usize| {
-        params.probs[k] > SELECT_THRESHOLD && f64::from(params.weights[k]).abs() > opts.min_weight
+        is_selected(params.probs[k]) && f64::from(params.weights[k]).abs() > opts.min_weight
     };
 
     let layouts = arch.layer_layouts();
@@ -378,7 +378,10 @@ mod tests {
         let p: Vec<f32> = (0..n)
             .map(|_| if next() < 0.05 { 0.9 } else { 0.2 })
             .collect();
-        let mask: Vec<f64> = p.iter().map(|&q| f64::from(u8::from(q > 0.5))).collect();
+        let mask: Vec<f64> = p
+            .iter()
+            .map(|&q| f64::from(u8::from(is_selected(q))))
+            .collect();
         let w64: Vec<f64> = w.iter().map(|&v| v.into()).collect();
         let b64: Vec<f64> = b.iter().map(|&v| v.into()).collect();
         let pruned = prune(&arch, params(&w, &b, &p), PruneOptions::default()).unwrap();

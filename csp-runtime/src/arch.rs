@@ -38,6 +38,18 @@ pub const ARCH_A_LAYERS: &[&[Op]] = &[
     &[Op::Mul, Op::Div, Op::Log, Op::Exp],
 ];
 
+/// The deployed network keeps a path (one weight) iff its selection probability is above this:
+/// the deterministic mask (training draws Bernoulli(p) masks instead). One constant, because
+/// training's evaluation, the candle reference pass and export's pruning must agree on it for
+/// the exported formula to be the network that was evaluated.
+pub const SELECT_THRESHOLD: f32 = 0.5;
+
+/// Whether a path with selection probability `p` is in the deterministic mask
+/// (`p > SELECT_THRESHOLD`, strictly).
+pub fn is_selected(p: f32) -> bool {
+    p > SELECT_THRESHOLD
+}
+
 /// The shape of one action dimension's symbolic network.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct SymbolicArch {

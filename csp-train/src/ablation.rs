@@ -24,6 +24,7 @@ use crate::host::HostActor;
 use crate::task_space::TaskSpace;
 use anyhow::{Result, bail};
 use csp_envs::{TaskFamily, TaskSet};
+use csp_runtime::arch::is_selected;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -176,7 +177,7 @@ pub fn context_ablation(
                 masks.push(
                     actions
                         .iter()
-                        .flat_map(|a| a.probs.iter().map(|&p| p > 0.5))
+                        .flat_map(|a| a.probs.iter().map(|&p| is_selected(p)))
                         .collect(),
                 );
             }

@@ -11,6 +11,7 @@ use crate::model::ActionParams;
 use crate::nn::Mlp;
 use anyhow::Result;
 use csp_runtime::SymbolicArch;
+use csp_runtime::arch::is_selected;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -127,7 +128,7 @@ impl HostActor {
                     .map(|(&w, &pr)| {
                         let keep = match mode {
                             ActMode::Explore => (rng.random::<f32>()) < pr,
-                            ActMode::Deterministic => pr > 0.5,
+                            ActMode::Deterministic => is_selected(pr),
                         };
                         kept += keep as usize;
                         if keep { w as f64 } else { 0.0 }

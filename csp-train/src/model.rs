@@ -14,6 +14,7 @@ use anyhow::{Result, bail};
 use candle_core::{DType, Device, Tensor};
 use csp_envs::{Task, TaskSet};
 use csp_runtime::SymbolicArch;
+use csp_runtime::arch::SELECT_THRESHOLD;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
@@ -240,7 +241,10 @@ impl CspModel {
         }
         let pp = self.path_params(z)?;
         let a = self.action_dim();
-        let mask = pp.probs.gt(0.5)?.to_dtype(DType::F64)?;
+        let mask = pp
+            .probs
+            .gt(f64::from(SELECT_THRESHOLD))?
+            .to_dtype(DType::F64)?;
         let w = (pp.weights.to_dtype(DType::F64)? * mask)?.get(0)?; // [A, n_w]
         let b = pp.biases.to_dtype(DType::F64)?.get(0)?; // [A, n_b]
         let dev = &self.inner.model.device;
@@ -270,6 +274,7 @@ impl CspModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use csp_runtime::arch::is_selected;
 
     #[test]
     fn untrained_model_has_the_contract_shapes() {
@@ -306,7 +311,7 @@ mod tests {
         let mask: Vec<f64> = p
             .probs
             .iter()
-            .map(|&q| if q > 0.5 { 1.0 } else { 0.0 })
+            .map(|&q| if is_selected(q) { 1.0 } else { 0.0 })
             .collect();
         let b: Vec<f64> = p.biases.iter().map(|&v| v as f64).collect();
         for s in 0..2 {
