@@ -4,7 +4,7 @@
 //!
 //! | file | what |
 //! |---|---|
-//! | `test-task-KK.ctx.json` | the task's context: the evaluation protocol's prior trajectories (csp-train's `collect_context`, seed `seed + k`), with `z` set to the encoder's posterior mean of them |
+//! | `test-task-KK.ctx.json` | the task's context: the evaluation protocol's prior trajectories (`csp_export::context::collect_test_task_context`), with `z` set to the encoder's posterior mean of them |
 //! | `test-task-KK.json` | the verified policy in csp-runtime's JSON format, exact constants |
 //! | `test-task-KK.rs` | the same as a `no_std` Rust module (f64 and f32), exact constants |
 //! | `test-task-KK.txt` | the readable report, also csp-runtime's text format (fewest digits within 1e-7) |
@@ -22,9 +22,10 @@
 
 use anyhow::{Context, Result};
 use csp_envs::Task;
+use csp_export::context::collect_test_task_context;
 use csp_export::export::{Digits, ExportOptions, Exported, export_task};
 use csp_export::print::{self, Format, rust::RustOptions};
-use csp_train::context::{ContextFile, collect_context};
+use csp_train::context::ContextFile;
 use csp_train::model::CspModel;
 use std::path::{Path, PathBuf};
 
@@ -81,20 +82,15 @@ pub fn cli_default_options(digits: Digits) -> ExportOptions {
     }
 }
 
-/// The context of test task `k` as [`export_test_tasks`] writes it: the protocol's prior
-/// trajectories with seed `seed + k`, z set to their posterior mean, `run` set to `run_ref`.
+/// The context of test task `k` as [`export_test_tasks`] writes it:
+/// [`collect_test_task_context`]'s, z set to their posterior mean, `run` set to `run_ref`.
 pub fn test_task_context(
     model: &CspModel,
     k: usize,
     seed: u64,
     run_ref: &str,
 ) -> Result<ContextFile> {
-    let tasks = model.test_tasks();
-    let task = tasks
-        .get(k)
-        .with_context(|| format!("test task {k}: the model has {} test tasks", tasks.len()))?;
-    let mut ctx = collect_context(model, task, seed.wrapping_add(k as u64))
-        .with_context(|| format!("collecting the context of test task {k}"))?;
+    let mut ctx = collect_test_task_context(model, k, seed)?;
     if !model.is_single_task() {
         ctx.z = Some(model.posterior_mean(&ctx.transitions)?);
     }

@@ -158,16 +158,24 @@ pub fn task_input(model: &CspModel, ctx: &ContextFile, ctx_name: &str) -> Result
     })
 }
 
-/// The inputs of every test task of the run: each context collected by the evaluation
-/// protocol's prior trajectories (seed `seed + k` for test task `k`).
+/// Test task `k`'s context: the evaluation protocol's prior trajectories, collected with seed
+/// `seed + k` so each task gets its own trajectories and one `seed` reproduces them all. The
+/// one home of this rule: `csp-export --all-test-tasks` and the root package's batch export
+/// must collect the same context for a task, or their formulas would differ.
+pub fn collect_test_task_context(model: &CspModel, k: usize, seed: u64) -> Result<ContextFile> {
+    let tasks = model.test_tasks();
+    let task = tasks
+        .get(k)
+        .with_context(|| format!("test task {k}: the model has {} test tasks", tasks.len()))?;
+    collect_context(model, task, seed.wrapping_add(k as u64))
+        .with_context(|| format!("collecting the context of test task {k}"))
+}
+
+/// The inputs of every test task of the run, each from [`collect_test_task_context`].
 pub fn test_task_inputs(model: &CspModel, seed: u64) -> Result<Vec<TaskInput>> {
-    model
-        .test_tasks()
-        .iter()
-        .enumerate()
-        .map(|(k, task)| {
-            let mut ctx = collect_context(model, task, seed.wrapping_add(k as u64))
-                .with_context(|| format!("collecting the context of test task {k}"))?;
+    (0..model.test_tasks().len())
+        .map(|k| {
+            let mut ctx = collect_test_task_context(model, k, seed)?;
             ctx.label = Some(format!("test task {k}"));
             task_input(model, &ctx, &format!("test task {k}"))
         })
