@@ -10,17 +10,9 @@
 
 mod common;
 
-use common::{binary, root};
+use common::{binary, root, run};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn run(exe: &Path, args: &[&str], cwd: &Path) -> Output {
-    Command::new(exe)
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap_or_else(|e| panic!("running {}: {e}", exe.display()))
-}
+use std::process::Output;
 
 /// Asserts exit `code`, nothing on stdout, and exactly one stderr line that starts with
 /// `<binary>: error: ` and contains every one of `parts`; returns the line.

@@ -7,17 +7,8 @@
 
 mod common;
 
-use common::{binary, root};
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn run(exe: &Path, args: &[&str], cwd: &Path) -> Output {
-    Command::new(exe)
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap_or_else(|e| panic!("running {}: {e}", exe.display()))
-}
+use common::{binary, root, run};
+use std::process::Output;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -1,7 +1,7 @@
 //! Helpers shared by the end-to-end tests.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 /// Features of the xtask suite, passed on when this build has MuJoCo compiled in.
@@ -64,4 +64,17 @@ pub fn binary(name: &str) -> PathBuf {
         profile_dir
     });
     profile_dir.join(name)
+}
+
+/// Runs `exe` with `args` in `cwd` and collects its output.
+#[allow(
+    dead_code,
+    reason = "each test crate compiles this module; not all run binaries"
+)]
+pub fn run(exe: &Path, args: &[&str], cwd: &Path) -> Output {
+    Command::new(exe)
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}", exe.display()))
 }
