@@ -5,7 +5,7 @@
 //! this one stores `m` and `v` per parameter name and the step count, and restores them.
 //!
 //! On the CPU an update is three in-place passes over each parameter's `f32` buffers
-//! ([`MomentUpdate`], [`ParamUpdate`]) instead of a dozen tensor operations that each allocate
+//! (`MomentUpdate`, `ParamUpdate`) instead of a dozen tensor operations that each allocate
 //! a parameter-sized buffer: Half-Cheetah-vel's 1.2 million actor parameters took 10 ms per
 //! step that way. The passes do candle's arithmetic element by element (candle's scalar
 //! affine is `v * mul + add` in the tensor's type), so the result is the same to the bit
