@@ -11,17 +11,21 @@ use std::path::Path;
 
 /// Writes `data` to `path` through a temporary file in the same directory, synced and then
 /// renamed over the target (rename is atomic on POSIX file systems). Creates the directory if
-/// it is missing; on failure removes the temporary, so only a killed process leaves one.
+/// it is missing: run directories and their subdirectories come into being as they are written.
 pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = parent_dir(path);
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    write_atomic_in_existing_dir(path, data)
+}
+
+/// [`write_atomic`] into a directory that must exist already: for a path a user typed
+/// (`csp-export -o`), where a mistyped directory should be an error, not a new directory.
+/// On failure removes the temporary, so only a killed process leaves one behind.
+pub fn write_atomic_in_existing_dir(path: &Path, data: &[u8]) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| anyhow!("{}: not a file name", path.display()))?;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let tmp = dir.join(format!(
+    let tmp = parent_dir(path).join(format!(
         ".{}.tmp{}",
         name.to_string_lossy(),
         std::process::id()
@@ -33,13 +37,17 @@ pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
     result
 }
 
+fn parent_dir(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
 fn write_then_rename(tmp: &Path, path: &Path, data: &[u8]) -> Result<()> {
-    let mut f =
-        std::fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    f.write_all(data)
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    f.sync_all()
-        .with_context(|| format!("syncing {}", tmp.display()))?;
+    let what = || format!("writing {} (through {})", path.display(), tmp.display());
+    let mut f = std::fs::File::create(tmp).with_context(what)?;
+    f.write_all(data).with_context(what)?;
+    f.sync_all().with_context(what)?;
     drop(f);
     std::fs::rename(tmp, path)
         .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
@@ -72,6 +80,17 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("taken")]);
+    }
+
+    #[test]
+    fn only_write_atomic_creates_the_directory() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("missing").join("a.txt");
+        let e = write_atomic_in_existing_dir(&p, b"x").unwrap_err();
+        assert!(format!("{e:#}").contains(&p.display().to_string()), "{e:#}");
+        assert!(!p.parent().unwrap().exists());
+        write_atomic(&p, b"x").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"x");
     }
 
     #[test]
