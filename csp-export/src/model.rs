@@ -7,6 +7,7 @@
 //! pipeline is testable on hand-made sparse networks without training anything.
 
 use csp_runtime::SymbolicArch;
+use csp_runtime::arch::is_selected;
 pub use csp_train::ActionParams;
 use csp_train::CspModel;
 
@@ -82,7 +83,7 @@ impl SymbolicModel for FixedNetwork {
                 let m = p
                     .probs
                     .iter()
-                    .map(|&q| f64::from(u8::from(q > 0.5)))
+                    .map(|&q| f64::from(u8::from(is_selected(q))))
                     .collect();
                 let b = p.biases.iter().map(|&v| f64::from(v)).collect();
                 (w, m, b)
