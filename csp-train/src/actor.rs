@@ -334,7 +334,7 @@ impl SymbolicActor {
                 1,
                 pp.probs
                     .detach()
-                    .gt(0.5)?
+                    .gt(f64::from(csp_runtime::arch::SELECT_THRESHOLD))?
                     .to_dtype(pp.weights.dtype())?
                     .unsqueeze(0)?,
             ),
