@@ -412,63 +412,73 @@ fn arg_or<T>(h: &[T], slot: usize, op: Op, batch: usize) -> (&[T], &[T]) {
 /// `out = op(a, b, c)` row-wise with the runtime's operators; returns the summed penalty.
 #[inline(always)]
 fn apply_rows<T: Real>(op: Op, a: &[T], (b, c): (&[T], &[T]), out: &mut [T], pen: bool) -> T {
-    let mut p = T::ZERO;
+    // Slices of the output's length, so that the loops below carry no bounds checks and
+    // vectorize.
+    let n = out.len();
+    let a = &a[..n];
     let f = T::from_f64;
+    let mut p = T::ZERO;
     match op {
         Op::Mul => {
-            for i in 0..out.len() {
-                out[i] = rt::mul(a[i], b[i]);
+            let b = &b[..n];
+            for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+                *o = rt::mul(x, y);
             }
             if pen {
                 let m = f(MUL_CLAMP);
-                for i in 0..out.len() {
-                    p = p + relu(abs(a[i]) - m) + relu(abs(b[i]) - m);
-                }
+                let excess = |v: T| relu(abs(v) - m);
+                p = sum_of(a, excess) + sum_of(b, excess);
             }
         }
         Op::Div => {
-            for i in 0..out.len() {
-                out[i] = rt::div(a[i], b[i]);
+            let b = &b[..n];
+            for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+                *o = rt::div(x, y);
             }
             if pen {
                 let m = f(DIV_MIN_DENOMINATOR);
-                p = b.iter().fold(p, |s, &v| s + relu(m - v));
+                p = sum_of(b, |v| relu(m - v));
             }
         }
-        Op::Sin => a
-            .iter()
-            .zip(out.iter_mut())
-            .for_each(|(&v, o)| *o = v.sin()),
-        Op::Cos => a
-            .iter()
-            .zip(out.iter_mut())
-            .for_each(|(&v, o)| *o = v.cos()),
+        Op::Sin => a.iter().zip(out).for_each(|(&v, o)| *o = v.sin()),
+        Op::Cos => a.iter().zip(out).for_each(|(&v, o)| *o = v.cos()),
         Op::Exp => {
-            a.iter()
-                .zip(out.iter_mut())
-                .for_each(|(&v, o)| *o = rt::exp(v));
+            a.iter().zip(out).for_each(|(&v, o)| *o = rt::exp(v));
             if pen {
                 let (lo, hi) = (f(EXP_MIN), f(EXP_MAX));
-                p = a.iter().fold(p, |s, &v| s + relu(v - hi) + relu(lo - v));
+                p = sum_of(a, |v| relu(v - hi) + relu(lo - v));
             }
         }
         Op::Log => {
-            a.iter()
-                .zip(out.iter_mut())
-                .for_each(|(&v, o)| *o = rt::log(v));
+            a.iter().zip(out).for_each(|(&v, o)| *o = rt::log(v));
             if pen {
                 let lo = f(LOG_MIN);
-                p = a.iter().fold(p, |s, &v| s + relu(lo - v));
+                p = sum_of(a, |v| relu(lo - v));
             }
         }
         Op::Id => out.copy_from_slice(a),
         Op::Cond => {
-            for i in 0..out.len() {
-                out[i] = rt::cond(a[i], b[i], c[i]);
+            let (b, c) = (&b[..n], &c[..n]);
+            for (((o, &x), &y), &z) in out.iter_mut().zip(a).zip(b).zip(c) {
+                *o = rt::cond(x, y, z);
             }
         }
     }
     p
+}
+
+/// `sum_i g(a[i])`, in [`LANES`] partial sums (as [`sum`]).
+#[inline(always)]
+fn sum_of<T: Real>(a: &[T], g: impl Fn(T) -> T) -> T {
+    let mut acc = [T::ZERO; LANES];
+    let chunks = a.chunks_exact(LANES);
+    let tail = chunks.remainder().iter().fold(T::ZERO, |s, &x| s + g(x));
+    for x in chunks {
+        for l in 0..LANES {
+            acc[l] = acc[l] + g(x[l]);
+        }
+    }
+    acc.iter().fold(tail, |s, &v| s + v)
 }
 
 #[inline(always)]
@@ -524,7 +534,9 @@ fn combine_transposed<T: Real>(
     for c in 0..in_width {
         let row = &mut dx[c * batch..][..batch];
         for j in (0..full).step_by(BLOCK) {
-            let mut acc: [T; BLOCK] = core::array::from_fn(|l| row[j + l]);
+            // A copy, not `array::from_fn`, which is not inlined here and spills the block.
+            let mut acc = [T::ZERO; BLOCK];
+            acc.copy_from_slice(&row[j..j + BLOCK]);
             for r in 0..slots {
                 let wv = w[r * in_width + c];
                 let d = &dh[r * batch + j..][..BLOCK];
@@ -599,6 +611,8 @@ fn backward_group<T: Real>(
 #[inline(always)]
 fn op_grad<T: Real>(op: Op, h: &[T], dout: &[T], dpen: T, dh: &mut [T], batch: usize) {
     let f = T::from_f64;
+    // Slices of known length `batch`: no bounds checks in the loops below.
+    let dout = &dout[..batch];
     let (h0, rest) = h.split_at(batch);
     let (d0, drest) = dh.split_at_mut(batch);
     match op {
