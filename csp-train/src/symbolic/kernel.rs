@@ -915,20 +915,21 @@ mod tests {
         assert_close("db", &db1, &db2, tol);
     }
 
-    #[test]
-    fn architecture_a_equals_the_autograd_path_in_f64_and_f32() {
-        let arch = || SymbolicArch::architecture_a(4);
+    /// Both regimes of [`fused_matches_autograd`] in f64, the trained range in f32.
+    fn fused_matches_autograd_in_every_regime(arch: impl Fn() -> SymbolicArch) {
         fused_matches_autograd(arch(), DType::F64, 4.0, 1e-7);
         fused_matches_autograd(arch(), DType::F64, 1.0, 1e-7);
         fused_matches_autograd(arch(), DType::F32, 0.25, 1e-3);
     }
 
     #[test]
+    fn architecture_a_equals_the_autograd_path_in_f64_and_f32() {
+        fused_matches_autograd_in_every_regime(|| SymbolicArch::architecture_a(4));
+    }
+
+    #[test]
     fn architecture_b_equals_the_autograd_path_in_f64_and_f32() {
-        let arch = || SymbolicArch::architecture_b(5);
-        fused_matches_autograd(arch(), DType::F64, 4.0, 1e-7);
-        fused_matches_autograd(arch(), DType::F64, 1.0, 1e-7);
-        fused_matches_autograd(arch(), DType::F32, 0.25, 1e-3);
+        fused_matches_autograd_in_every_regime(|| SymbolicArch::architecture_b(5));
     }
 
     /// The weight gradient against central differences of the runtime's own evaluation, so
