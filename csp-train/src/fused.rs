@@ -14,7 +14,7 @@
 //! the CPU, and for layouts the kernels do not handle, they fall back to those operators.
 
 use anyhow::Result;
-use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, bail};
+use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, WithDType, bail};
 
 /// `relu(y + b)` for `y: [rows, out]` and `b: [out]`, overwriting `y` where it can.
 ///
@@ -57,8 +57,20 @@ fn fusable(dst: &Tensor, src: &Tensor) -> Result<bool> {
         && src.dims().last() == Some(&dst.dim(1)?))
 }
 
-/// The contiguous elements of a storage of one float type.
-fn slice_mut<'a, T>(data: &'a mut [T], layout: &Layout) -> candle_core::Result<&'a mut [T]> {
+/// The elements of a contiguous CPU tensor as `T`: how this crate's CPU operations
+/// (here, `symbolic::kernel`, `optim`) read their inputs.
+pub(crate) fn cpu_slice<'a, T: WithDType>(
+    s: &'a CpuStorage,
+    layout: &Layout,
+) -> candle_core::Result<&'a [T]> {
+    slice(s.as_slice::<T>()?, layout)
+}
+
+/// The contiguous elements of a storage of one float type, to write in place.
+pub(crate) fn slice_mut<'a, T>(
+    data: &'a mut [T],
+    layout: &Layout,
+) -> candle_core::Result<&'a mut [T]> {
     match layout.contiguous_offsets() {
         Some((start, end)) => Ok(&mut data[start..end]),
         None => bail!("fused kernel: non-contiguous destination"),

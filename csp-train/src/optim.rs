@@ -11,6 +11,7 @@
 //! affine is `v * mul + add` in the tensor's type), so the result is the same to the bit
 //! (tested against the tensor operations, which the other devices use).
 
+use crate::fused::{cpu_slice, slice_mut};
 use crate::params::HostTensors;
 use anyhow::{Result, bail};
 use candle_core::{
@@ -201,16 +202,9 @@ struct MomentUpdate {
 }
 
 fn f32_mut<'a>(s: &'a mut CpuStorage, l: &Layout) -> candle_core::Result<&'a mut [f32]> {
-    match (s, l.contiguous_offsets()) {
-        (CpuStorage::F32(d), Some((a, b))) => Ok(&mut d[a..b]),
-        _ => candle_core::bail!("adam: expected a contiguous f32 tensor"),
-    }
-}
-
-fn f32_ref<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
-    match (s, l.contiguous_offsets()) {
-        (CpuStorage::F32(d), Some((a, b))) => Ok(&d[a..b]),
-        _ => candle_core::bail!("adam: expected a contiguous f32 tensor"),
+    match s {
+        CpuStorage::F32(d) => slice_mut(d, l),
+        _ => candle_core::bail!("adam: expected an f32 tensor"),
     }
 }
 
@@ -226,7 +220,7 @@ impl InplaceOp2 for MomentUpdate {
         g: &CpuStorage,
         gl: &Layout,
     ) -> candle_core::Result<()> {
-        let (m, g) = (f32_mut(m, ml)?, f32_ref(g, gl)?);
+        let (m, g) = (f32_mut(m, ml)?, cpu_slice::<f32>(g, gl)?);
         let (b, ob) = (self.beta, self.one_minus_beta);
         // candle: `m * beta` is affine(beta, 0), `g * (1 - beta)` affine(1 - beta, 0).
         if self.square {
@@ -263,7 +257,11 @@ impl InplaceOp3 for ParamUpdate {
         v: &CpuStorage,
         vl: &Layout,
     ) -> candle_core::Result<()> {
-        let (p, m, v) = (f32_mut(p, pl)?, f32_ref(m, ml)?, f32_ref(v, vl)?);
+        let (p, m, v) = (
+            f32_mut(p, pl)?,
+            cpu_slice::<f32>(m, ml)?,
+            cpu_slice::<f32>(v, vl)?,
+        );
         for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
             // candle: `/ sqrt_bc2` is affine(1 / sqrt_bc2, 0), `+ eps` affine(1, eps),
             // `* step_size` affine(step_size, 0).

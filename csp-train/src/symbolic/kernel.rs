@@ -28,6 +28,7 @@
 //! (mask sample, task, action dimension) on the `T` tasks' states without copying each task's
 //! states `S x A` times.
 
+use crate::fused::cpu_slice;
 use anyhow::Result;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use csp_runtime::ops::{
@@ -159,15 +160,6 @@ impl SymbolicOp {
     }
 }
 
-/// The contiguous data of a CPU storage as `T` (the caller made the tensors contiguous).
-fn data<'a, T: WithDType>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [T]> {
-    let all = s.as_slice::<T>()?;
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&all[a..b]),
-        None => candle_core::bail!("fused symbolic network: non-contiguous input"),
-    }
-}
-
 impl CustomOp3 for SymbolicOp {
     fn name(&self) -> &'static str {
         "symbolic-network"
@@ -186,15 +178,15 @@ impl CustomOp3 for SymbolicOp {
         let shape = Shape::from((d.groups, d.batch + 1));
         let storage = match s1 {
             CpuStorage::F32(_) => CpuStorage::F32(self.forward_all::<f32>(
-                data(s1, l1)?,
-                data(s2, l2)?,
-                data(s3, l3)?,
+                cpu_slice(s1, l1)?,
+                cpu_slice(s2, l2)?,
+                cpu_slice(s3, l3)?,
                 d,
             )),
             CpuStorage::F64(_) => CpuStorage::F64(self.forward_all::<f64>(
-                data(s1, l1)?,
-                data(s2, l2)?,
-                data(s3, l3)?,
+                cpu_slice(s1, l1)?,
+                cpu_slice(s2, l2)?,
+                cpu_slice(s3, l3)?,
                 d,
             )),
             _ => candle_core::bail!("fused symbolic network: f32 or f64 only"),
