@@ -5,8 +5,8 @@
 //! a batched product, a `narrow` per operator argument, a clamp and its masks per regularized
 //! argument, the penalties, a `cat`), and candle's autograd adds about three times as many in
 //! the backward pass, each allocating its output and each batched product looping over
-//! hundreds of tiny matrices. On the CPU setting's sizes that overhead, not arithmetic, was
-//! most of a gradient step. Here one [`CustomOp3`] evaluates every group's network in one
+//! hundreds of tiny matrices. On the CPU setting's sizes that overhead, not arithmetic, is
+//! what the network costs (on Half-Cheetah-vel, about a third of a gradient step). Here one [`CustomOp3`] evaluates every group's network in one
 //! pass over its own small working set (the inputs, each layer's pre-activations and outputs,
 //! `B` states wide), and its backward pass recomputes that working set and walks it back:
 //!

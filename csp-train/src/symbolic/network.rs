@@ -22,9 +22,9 @@
 //! runtime's layout.
 //!
 //! That is the *autograd path*, which runs on any device. On the CPU the same pass runs as one
-//! fused operation with a hand-written backward ([`super::kernel`]), which is several times
-//! cheaper on the CPU setting's sizes; [`SymbolicNet::autograd_only`] keeps the autograd path
-//! (for comparisons and tests).
+//! fused operation with a hand-written backward ([`super::kernel`]), 1.5-2x cheaper on the
+//! CPU setting's sizes (`cargo bench -p csp-train --bench fused`);
+//! [`SymbolicNet::autograd_only`] keeps the autograd path (for comparisons and tests).
 
 use super::kernel::{self, Plan};
 use super::ops::{apply, penalty_sum};
