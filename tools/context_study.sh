@@ -14,6 +14,8 @@
 #   oracle    --context oracle: z is the task's standardised true parameters, no encoder
 #   zgrad     --actor-z-grad: the actor loss also trains the encoder through z
 #   mlp       --policy mlp: PEARL's neural actor (reads z as an input)
+#   <v>-5x    any variant above with five times the gradient steps per iteration (the longer
+#             budget, for families the CPU setting leaves short of learning: Half-Cheetah-vel)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 family=${1:?usage: tools/context_study.sh FAMILY SEED}
@@ -24,6 +26,7 @@ JOBS=${JOBS:-1}
 
 flags() {
     case $1 in
+        *-5x) echo "$(flags "${1%-5x}") --train-steps-per-iteration $((5 * $(steps_per_iteration)))" ;;
         encoder) echo "" ;;
         oracle) echo "--context oracle" ;;
         zgrad) echo "--actor-z-grad" ;;
@@ -35,6 +38,11 @@ flags() {
 cargo xtask mujoco
 cargo build --release -p csp-train --features mujoco
 bin=target/release/csp-train
+
+# The family's CPU-setting gradient steps per iteration, from the trainer's own defaults.
+steps_per_iteration() {
+    "$bin" show-config --env "$family" | sed -n 's/^train_steps_per_iteration = //p'
+}
 
 train() {
     local dir=$ROOT/$family/$1/seed$seed
