@@ -14,9 +14,12 @@ pub fn root() -> PathBuf {
 
 /// The path of `csp-export` or `csp-train` (binaries of other packages, which
 /// `CARGO_BIN_EXE_*` does not name), built on first use by `cargo build` in this test's own
-/// target directory and profile: a no-op when `cargo test --workspace` already built them. The
-/// MuJoCo features are passed on when this build has them compiled in, so the build never
-/// flips the binaries' features back and forth.
+/// target directory and profile. The build selects what `cargo test --workspace` selects (every
+/// member, its tests, so the dev-dependencies too): cargo unifies features over the selection,
+/// and a narrower one (`-p csp-export -p csp-train --bins`) resolves csp-runtime and getrandom
+/// with other features, which rebuilt candle and both binaries inside the suite (four minutes
+/// here). With the same selection the build is a no-op after the suite's own. The MuJoCo
+/// features are passed on when this build has them compiled in, for the same reason.
 pub fn binary(name: &str) -> PathBuf {
     static PROFILE_DIR: OnceLock<PathBuf> = OnceLock::new();
     let profile_dir = PROFILE_DIR.get_or_init(|| {
@@ -35,11 +38,9 @@ pub fn binary(name: &str) -> PathBuf {
             .args([
                 "build",
                 "--quiet",
-                "-p",
-                "csp-export",
-                "-p",
-                "csp-train",
+                "--workspace",
                 "--bins",
+                "--tests",
             ])
             .arg("--target-dir")
             .arg(target_dir);
