@@ -260,3 +260,42 @@ fn numbers_compare_up_to_rounding_and_names_do_not() {
     assert!(same_up_to_rounding("sin(x)", "cos(x)").is_err());
     assert!(same_up_to_rounding("1.5", "1.5 ").is_err());
 }
+
+/// Every model committed to the repository (the shipped cart-pole model and the context study's
+/// selected models under `results/models/`) carries the digest of its tensors in its metadata,
+/// and its tensors match it: a model whose bytes were damaged fails to load instead of
+/// exporting another formula. A model without the digest (saved before models carried one) is
+/// re-saved with it, tensors and other metadata unchanged, when `CSP_RESAVE_MODELS=1` is set.
+#[test]
+fn every_committed_model_carries_its_tensor_digest() {
+    use csp_train::params::{HostTensors, TENSOR_DIGEST_KEY};
+    let mut models = Vec::new();
+    for dir in ["examples/models", "results/models"] {
+        for entry in std::fs::read_dir(root().join(dir)).unwrap() {
+            let path = entry.unwrap().path().join("model.safetensors");
+            if path.is_file() {
+                models.push(path);
+            }
+        }
+    }
+    assert!(models.len() >= 3, "found only {models:?}");
+    for path in models {
+        let bytes = std::fs::read(&path).unwrap();
+        let len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + len]).unwrap();
+        if !header["__metadata__"][TENSOR_DIGEST_KEY].is_string()
+            && std::env::var_os("CSP_RESAVE_MODELS").is_some()
+        {
+            let (tensors, meta) = HostTensors::load(&path).unwrap();
+            tensors.save(&path, &meta).unwrap();
+            eprintln!("re-saved {} with its tensor digest", path.display());
+            return every_committed_model_carries_its_tensor_digest();
+        }
+        assert!(
+            header["__metadata__"][TENSOR_DIGEST_KEY].is_string(),
+            "{} has no `{TENSOR_DIGEST_KEY}` in its metadata (CSP_RESAVE_MODELS=1 adds it)",
+            path.display()
+        );
+        HostTensors::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+    }
+}
