@@ -33,27 +33,38 @@
 //! `args`. The tree is kept exactly as written (the JSON form is not canonicalised), so
 //! `from_json(to_json(p)) == p` for every valid policy.
 //!
-//! Reading goes through [`serde_json::Value`] and a hand-written converter that tracks the JSON
-//! path, so an error says where it is (`actions[2].args[0]`) and what was expected there; unknown
-//! fields are errors (a typo must not silently drop data). The semantic checks (variables in
-//! range, finite constants, names, bounds, limits) are [`crate::Policy::validate`]'s, which
-//! reports the same paths. Writing goes through serde's `Serialize`, with `f64`s printed by
+//! Reading is one pass of serde_json straight into the policy, with no `serde_json::Value` in
+//! between: each place of the format has a visitor that takes only what belongs there and
+//! tracks the JSON path, so an error says where it is (`actions[2].args[0]`) and what was
+//! expected there, and comes at the first problem in reading order (a syntax error after it
+//! is not reported). Each key may appear once per object (a duplicate is an error naming the
+//! key, not a silent overwrite) and unknown fields are errors (a typo must not silently drop
+//! data). The limits that bound the document's size (nesting depth, expression nodes, weights,
+//! list lengths, string lengths) are checked as each item is read, so an input past a limit is
+//! refused before more than the limit is built: memory stays under
+//! [`crate::limits::MAX_PARSE_MEMORY`] for every input. The semantic checks (variables in
+//! range, finite constants, names, bounds) are [`crate::Policy::validate`]'s, once the policy is
+//! read, which reports the same paths. Errors at the end of the input point just after its last
+//! character, on its last line. Writing goes through serde's `Serialize`, with `f64`s printed by
 //! serde_json in their shortest round-trip form (the `float_roundtrip` feature makes reading
 //! them back exact); each list item and each action's expression is on one compact line.
 
 use crate::error::{Counted, ErrorKind, PolicyError};
 use crate::expr::Expr;
-use crate::limits::{MAX_ACTIONS, MAX_DEPTH, MAX_JSON_LEN};
+use crate::limits::{
+    MAX_ACTIONS, MAX_DEPTH, MAX_JSON_LEN, MAX_JSON_STRING_LEN, MAX_NAME_LEN, MAX_NODES, MAX_OBS, MAX_TASK_PARAMS, MAX_Z,
+};
 use crate::ops::Op;
 use crate::policy::{FORMAT_VERSION, Metadata, Policy};
 use alloc::boxed::Box;
 use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
+use core::cell::{Cell, RefCell};
 use core::fmt::Write;
+use serde::de::{self, DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde::ser::{SerializeMap, SerializeSeq};
 use serde::{Serialize, Serializer};
-use serde_json::{Map, Value};
 
 // ---------------------------------------------------------------------------------------------
 // Paths
@@ -110,97 +121,830 @@ pub(crate) fn from_json(text: &[u8]) -> Result<Policy, PolicyError> {
             "",
         ));
     }
-    let value: Value = serde_json::from_slice(text).map_err(|e| {
-        PolicyError::new(
+    if let Some((line, column)) = long_string(text) {
+        let message = format!(
+            "a string longer than {MAX_JSON_STRING_LEN} bytes (no field of the format takes one)"
+        );
+        return Err(PolicyError::new(
             ErrorKind::JsonSyntax {
-                line: e.line(),
-                column: e.column(),
-                message: e.to_string(),
+                line,
+                column,
+                message,
             },
             "",
-        )
-    })?;
-    let policy = decode_policy(&value)?;
+        ));
+    }
+    let ctx = Ctx::default();
+    let mut de = serde_json::Deserializer::from_slice(text);
+    let read = Read(PolicyReader { ctx: &ctx })
+        .deserialize(&mut de)
+        .and_then(|policy| de.end().map(|()| policy));
+    let policy = read.map_err(|e| ctx.error.take().unwrap_or_else(|| syntax_error(text, &e)))?;
     policy.validate()?;
     Ok(policy)
 }
 
-fn type_name(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
+/// The line and column (1-based, in bytes) of the first string token longer than
+/// [`MAX_JSON_STRING_LEN`] bytes as written, if any. serde_json unescapes a string with an
+/// escape into a buffer as long as the string before it hands it over, which no limit checked
+/// afterwards can bound; this scan finds such a string first. It sees strings as JSON defines
+/// them (a `"` outside a string opens one, `\` escapes the next byte, `"` closes it), so it is
+/// exact for valid JSON, and what it makes of invalid JSON serde_json reports anyway.
+fn long_string(text: &[u8]) -> Option<(usize, usize)> {
+    let (mut line, mut line_start) = (1, 0);
+    let mut i = 0;
+    while i < text.len() {
+        match text[i] {
+            b'\n' => {
+                line += 1;
+                line_start = i + 1;
+            }
+            b'"' => {
+                let start = i;
+                i += 1;
+                while i < text.len() && text[i] != b'"' {
+                    i += if text[i] == b'\\' { 2 } else { 1 };
+                }
+                // Both quotes included.
+                if i.min(text.len()) + 1 - start > MAX_JSON_STRING_LEN + 2 {
+                    return Some((line, start - line_start + 1));
+                }
+            }
+            _ => {}
+        }
+        i += 1;
     }
+    None
 }
 
-fn wrong_type(path: &Path<'_>, expected: &'static str, v: &Value) -> PolicyError {
-    path.err(ErrorKind::WrongType {
-        expected,
-        found: type_name(v),
-    })
-}
-
-fn object<'v>(
-    v: &'v Value,
-    path: &Path<'_>,
-    allowed: &[&str],
-) -> Result<&'v Map<String, Value>, PolicyError> {
-    let Value::Object(map) = v else {
-        return Err(wrong_type(path, "an object", v));
+/// serde_json's error as [`ErrorKind::JsonSyntax`]. One at the end of the input is placed
+/// just after the last character of the last line that has one (serde_json puts it after a
+/// final line break, in column 0, or after a last line of blanks).
+fn syntax_error(text: &[u8], e: &serde_json::Error) -> PolicyError {
+    let (line, column) = if e.classify() == serde_json::error::Category::Eof {
+        end_position(text)
+    } else {
+        (e.line(), e.column().max(1))
     };
-    if let Some(k) = map.keys().find(|k| !allowed.contains(&k.as_str())) {
-        return Err(Path::Field(path, k).err(ErrorKind::UnknownField { field: k.clone() }));
-    }
-    Ok(map)
+    PolicyError::new(
+        ErrorKind::JsonSyntax {
+            line,
+            column,
+            message: e.to_string(),
+        },
+        "",
+    )
 }
 
-fn required<'v>(
-    map: &'v Map<String, Value>,
-    field: &'static str,
+/// The 1-based line and column just after the end of `text`, on its last line: a final line
+/// break (`\n` or `\r\n`) ends the last line rather than starting another. Columns count bytes,
+/// like serde_json's.
+pub(crate) fn end_position(text: &[u8]) -> (usize, usize) {
+    let body = text.strip_suffix(b"\n").unwrap_or(text);
+    let body = body.strip_suffix(b"\r").unwrap_or(body);
+    let line = 1 + body.iter().filter(|&&b| b == b'\n').count();
+    let last = body.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    (line, body.len() - last + 1)
+}
+
+/// What one read shares: the first error with its path (serde_json's own error can carry only
+/// a message, so the typed error waits here and replaces it at the end), and the counts that
+/// the limits on the whole document apply to, checked as each item is read so that nothing
+/// past a limit is ever built.
+#[derive(Default)]
+struct Ctx {
+    error: RefCell<Option<PolicyError>>,
+    /// Expression nodes read so far, all formulas together.
+    nodes: Cell<usize>,
+    /// Weights of linear combinations read so far (each needs an argument node, so a valid
+    /// policy has fewer than [`MAX_NODES`]).
+    weights: Cell<usize>,
+}
+
+impl Ctx {
+    /// Records `kind` at `path` (the first error wins) and returns the serde error that stops
+    /// the read.
+    fn fail<E: de::Error>(&self, path: &Path<'_>, kind: ErrorKind) -> E {
+        let mut slot = self.error.borrow_mut();
+        if slot.is_none() {
+            *slot = Some(path.err(kind));
+        }
+        E::custom("see the recorded error")
+    }
+
+    /// Counts one more of `count` (a limit of `limit`), failing past the limit.
+    fn count<E: de::Error>(
+        &self,
+        count: &Cell<usize>,
+        limit: usize,
+        path: &Path<'_>,
+    ) -> Result<(), E> {
+        count.set(count.get() + 1);
+        if count.get() > limit {
+            return Err(self.fail(
+                path,
+                ErrorKind::TooMany {
+                    what: Counted::Nodes,
+                    limit: MAX_NODES,
+                },
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A JSON number as serde_json reads it.
+#[derive(Clone, Copy)]
+enum Num {
+    Unsigned(u64),
+    Signed(i64),
+    Float(f64),
+}
+
+impl Num {
+    fn to_f64(self) -> f64 {
+        match self {
+            Num::Unsigned(v) => v as f64,
+            Num::Signed(v) => v as f64,
+            Num::Float(v) => v,
+        }
+    }
+
+    fn to_u64(self) -> Option<u64> {
+        match self {
+            Num::Unsigned(v) => Some(v),
+            Num::Signed(v) => u64::try_from(v).ok(),
+            Num::Float(_) => None,
+        }
+    }
+}
+
+/// A string of the input, kept only up to [`MAX_NAME_LEN`] bytes (no valid name, operator or
+/// bound is longer, and a longer one is only quoted in an error), so that no string of the
+/// input is ever copied whole.
+struct Short {
+    text: String,
+    /// Whether `text` is the whole string.
+    whole: bool,
+}
+
+impl Short {
+    fn new(s: &str) -> Self {
+        if s.len() <= MAX_NAME_LEN {
+            return Self {
+                text: s.into(),
+                whole: true,
+            };
+        }
+        let mut end = MAX_NAME_LEN;
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        Self {
+            text: format!("{}...", &s[..end]),
+            whole: false,
+        }
+    }
+}
+
+/// One JSON value read as streamed, by the visitor of what is expected at its place: each
+/// method takes the value if it is of an accepted type, and the defaults refuse the others with
+/// [`ErrorKind::WrongType`] at [`Accept::path`]. A container is read element by element and
+/// refused as soon as its first token shows its type, so nothing that is not expected is ever
+/// read into memory.
+trait Accept<'de>: Sized {
+    type Value;
+    fn ctx(&self) -> &Ctx;
+    fn path(&self) -> &Path<'_>;
+    /// What is expected here, for [`ErrorKind::WrongType`].
+    fn expected(&self) -> &'static str;
+    /// Called before the value is read (for the limits on nesting and counts).
+    fn start<E: de::Error>(&self) -> Result<(), E> {
+        Ok(())
+    }
+    fn wrong<E: de::Error>(&self, found: &'static str) -> E {
+        let expected = self.expected();
+        self.ctx()
+            .fail(self.path(), ErrorKind::WrongType { expected, found })
+    }
+    fn null<E: de::Error>(self) -> Result<Self::Value, E> {
+        Err(self.wrong("null"))
+    }
+    fn boolean<E: de::Error>(self) -> Result<Self::Value, E> {
+        Err(self.wrong("a boolean"))
+    }
+    fn number<E: de::Error>(self, _: Num) -> Result<Self::Value, E> {
+        Err(self.wrong("a number"))
+    }
+    fn string<E: de::Error>(self, _: &str) -> Result<Self::Value, E> {
+        Err(self.wrong("a string"))
+    }
+    fn array<A: SeqAccess<'de>>(self, _: A) -> Result<Self::Value, A::Error> {
+        Err(self.wrong("an array"))
+    }
+    fn object<A: MapAccess<'de>>(self, _: A) -> Result<Self::Value, A::Error> {
+        Err(self.wrong("an object"))
+    }
+}
+
+/// An [`Accept`] as serde's seed and visitor.
+struct Read<V>(V);
+
+impl<'de, V: Accept<'de>> DeserializeSeed<'de> for Read<V> {
+    type Value = V::Value;
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<V::Value, D::Error> {
+        self.0.start()?;
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de, V: Accept<'de>> Visitor<'de> for Read<V> {
+    type Value = V::Value;
+    fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.0.expected())
+    }
+    fn visit_unit<E: de::Error>(self) -> Result<V::Value, E> {
+        self.0.null()
+    }
+    fn visit_bool<E: de::Error>(self, _: bool) -> Result<V::Value, E> {
+        self.0.boolean()
+    }
+    fn visit_u64<E: de::Error>(self, v: u64) -> Result<V::Value, E> {
+        self.0.number(Num::Unsigned(v))
+    }
+    fn visit_i64<E: de::Error>(self, v: i64) -> Result<V::Value, E> {
+        self.0.number(Num::Signed(v))
+    }
+    fn visit_f64<E: de::Error>(self, v: f64) -> Result<V::Value, E> {
+        self.0.number(Num::Float(v))
+    }
+    fn visit_str<E: de::Error>(self, v: &str) -> Result<V::Value, E> {
+        self.0.string(v)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<V::Value, A::Error> {
+        self.0.array(seq)
+    }
+    fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<V::Value, A::Error> {
+        self.0.object(map)
+    }
+}
+
+/// An object's key, one of `keys`: its index there. Any other key is an
+/// [`ErrorKind::UnknownField`] (a typo must not silently drop data).
+struct Key<'c, 'p> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+    keys: &'static [&'static str],
+}
+
+impl<'de> Accept<'de> for Key<'_, '_> {
+    type Value = usize;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
+    }
+    fn path(&self) -> &Path<'_> {
+        self.path
+    }
+    fn expected(&self) -> &'static str {
+        "a key"
+    }
+    fn string<E: de::Error>(self, k: &str) -> Result<usize, E> {
+        match self.keys.iter().position(|&known| known == k) {
+            Some(i) => Ok(i),
+            None => {
+                let field = Short::new(k).text;
+                let path = Path::Field(self.path, &field);
+                Err(self.ctx.fail(
+                    &path,
+                    ErrorKind::UnknownField {
+                        field: field.clone(),
+                    },
+                ))
+            }
+        }
+    }
+}
+
+/// Reads the fields of an object whose keys are among `keys`, each once: `field(i, path, map)`
+/// reads the value of `keys[i]` at its `path`.
+fn fields<'de, A: MapAccess<'de>>(
+    ctx: &Ctx,
     path: &Path<'_>,
-) -> Result<&'v Value, PolicyError> {
-    map.get(field)
-        .ok_or_else(|| path.err(ErrorKind::MissingField { field }))
+    keys: &'static [&'static str],
+    mut map: A,
+    mut field: impl FnMut(usize, &Path<'_>, &mut A) -> Result<(), A::Error>,
+) -> Result<(), A::Error> {
+    let mut seen = 0u32;
+    while let Some(i) = map.next_key_seed(Read(Key { ctx, path, keys }))? {
+        let key = keys[i];
+        let at = Path::Field(path, key);
+        if seen & (1 << i) != 0 {
+            return Err(ctx.fail(
+                &at,
+                ErrorKind::Duplicate {
+                    what: format!("JSON key `{key}`"),
+                },
+            ));
+        }
+        seen |= 1 << i;
+        field(i, &at, &mut map)?;
+    }
+    Ok(())
 }
 
-fn array<'v>(v: &'v Value, path: &Path<'_>) -> Result<&'v [Value], PolicyError> {
-    match v {
-        Value::Array(a) => Ok(a),
-        _ => Err(wrong_type(path, "an array", v)),
+/// A scalar of one of the accepted types (`expected` names them).
+struct Scalar<'c, 'p> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+    expected: &'static str,
+    /// Which types are accepted.
+    accept: Scalars,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Scalars {
+    /// Any number.
+    Number,
+    /// A non-negative integer.
+    Index,
+    /// A string.
+    Str,
+    /// A string or `null`.
+    StrOrNull,
+    /// A number or a string (the bounds' `"inf"`).
+    NumberOrStr,
+}
+
+/// What a [`Scalar`] read.
+enum Value {
+    Null,
+    Number(f64),
+    Index(u64),
+    Str(Short),
+}
+
+impl<'de> Accept<'de> for Scalar<'_, '_> {
+    type Value = Value;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
+    }
+    fn path(&self) -> &Path<'_> {
+        self.path
+    }
+    fn expected(&self) -> &'static str {
+        self.expected
+    }
+    fn null<E: de::Error>(self) -> Result<Value, E> {
+        match self.accept {
+            Scalars::StrOrNull => Ok(Value::Null),
+            _ => Err(self.wrong("null")),
+        }
+    }
+    fn number<E: de::Error>(self, v: Num) -> Result<Value, E> {
+        match self.accept {
+            Scalars::Number | Scalars::NumberOrStr => Ok(Value::Number(v.to_f64())),
+            Scalars::Index => match v.to_u64() {
+                Some(i) => Ok(Value::Index(i)),
+                None => Err(self.wrong("a number")),
+            },
+            _ => Err(self.wrong("a number")),
+        }
+    }
+    fn string<E: de::Error>(self, s: &str) -> Result<Value, E> {
+        match self.accept {
+            Scalars::Str | Scalars::StrOrNull | Scalars::NumberOrStr => {
+                Ok(Value::Str(Short::new(s)))
+            }
+            _ => Err(self.wrong("a string")),
+        }
     }
 }
 
-fn number(v: &Value, path: &Path<'_>) -> Result<f64, PolicyError> {
-    v.as_f64().ok_or_else(|| wrong_type(path, "a number", v))
+fn scalar<'de, A: MapAccess<'de>>(
+    ctx: &Ctx,
+    path: &Path<'_>,
+    map: &mut A,
+    accept: Scalars,
+    expected: &'static str,
+) -> Result<Value, A::Error> {
+    map.next_value_seed(Read(Scalar {
+        ctx,
+        path,
+        expected,
+        accept,
+    }))
+}
+
+fn number<'de, A: MapAccess<'de>>(
+    ctx: &Ctx,
+    path: &Path<'_>,
+    map: &mut A,
+) -> Result<f64, A::Error> {
+    match scalar(ctx, path, map, Scalars::Number, "a number")? {
+        Value::Number(v) => Ok(v),
+        _ => unreachable!("a number was asked for"),
+    }
+}
+
+/// A name (of an observation, a task parameter, the family): a string no longer than a valid
+/// name can be.
+fn name<'de, A: MapAccess<'de>>(
+    ctx: &Ctx,
+    path: &Path<'_>,
+    map: &mut A,
+    null: bool,
+) -> Result<Option<String>, A::Error> {
+    let accept = if null {
+        Scalars::StrOrNull
+    } else {
+        Scalars::Str
+    };
+    let expected = if null { "a string or null" } else { "a string" };
+    match scalar(ctx, path, map, accept, expected)? {
+        Value::Str(s) if s.whole => Ok(Some(s.text)),
+        Value::Str(s) => Err(ctx.fail(path, ErrorKind::InvalidName { name: s.text })),
+        _ => Ok(None),
+    }
 }
 
 /// A bound: a number, or the string `"inf"` / `"-inf"`.
-fn bound(v: &Value, path: &Path<'_>) -> Result<f64, PolicyError> {
-    match v {
-        Value::String(s) if s == "inf" => Ok(f64::INFINITY),
-        Value::String(s) if s == "-inf" => Ok(f64::NEG_INFINITY),
-        _ => v
-            .as_f64()
-            .ok_or_else(|| wrong_type(path, "a number, \"inf\" or \"-inf\"", v)),
+fn bound<'de, A: MapAccess<'de>>(ctx: &Ctx, path: &Path<'_>, map: &mut A) -> Result<f64, A::Error> {
+    const EXPECTED: &str = "a number, \"inf\" or \"-inf\"";
+    match scalar(ctx, path, map, Scalars::NumberOrStr, EXPECTED)? {
+        Value::Number(v) => Ok(v),
+        Value::Str(s) if s.text == "inf" => Ok(f64::INFINITY),
+        Value::Str(s) if s.text == "-inf" => Ok(f64::NEG_INFINITY),
+        _ => Err(ctx.fail(
+            path,
+            ErrorKind::WrongType {
+                expected: EXPECTED,
+                found: "a string",
+            },
+        )),
     }
 }
 
-fn string(v: &Value, path: &Path<'_>) -> Result<String, PolicyError> {
-    match v {
-        Value::String(s) => Ok(s.clone()),
-        _ => Err(wrong_type(path, "a string", v)),
+/// Reads the elements of an array, one [`Accept`] per element.
+trait Elements<'de> {
+    type Item;
+    /// Reads the next element (at `path`), or `None` at the end of the array.
+    fn next<A: SeqAccess<'de>>(
+        &mut self,
+        seq: &mut A,
+        path: &Path<'_>,
+    ) -> Result<Option<Self::Item>, A::Error>;
+}
+
+/// An array of at most `limit` elements read by `E` (more are refused with `too_many`, at
+/// the array, as soon as one more element starts).
+struct Array<'c, 'p, E> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+    limit: usize,
+    too_many: Counted,
+    elements: E,
+}
+
+impl<'de, E: Elements<'de>> Accept<'de> for Array<'_, '_, E> {
+    type Value = Vec<E::Item>;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
+    }
+    fn path(&self) -> &Path<'_> {
+        self.path
+    }
+    fn expected(&self) -> &'static str {
+        "an array"
+    }
+    fn array<A: SeqAccess<'de>>(mut self, mut seq: A) -> Result<Vec<E::Item>, A::Error> {
+        let mut items = Vec::new();
+        loop {
+            let at = Path::Index(self.path, items.len());
+            if items.len() == self.limit {
+                let too_many = ErrorKind::TooMany {
+                    what: self.too_many,
+                    limit: self.limit,
+                };
+                return match seq.next_element_seed(Refuse {
+                    ctx: self.ctx,
+                    path: self.path,
+                    kind: too_many,
+                })? {
+                    Some(never) => match never {},
+                    None => Ok(items),
+                };
+            }
+            match self.elements.next(&mut seq, &at)? {
+                Some(item) => items.push(item),
+                None => return Ok(items),
+            }
+        }
     }
 }
 
-fn decode_policy(v: &Value) -> Result<Policy, PolicyError> {
-    let root = Path::Root;
-    let map = object(
-        v,
-        &root,
-        &[
+/// A seed that refuses any value with `kind` at `path`, before reading it.
+struct Refuse<'c, 'p> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+    kind: ErrorKind,
+}
+
+impl<'de> DeserializeSeed<'de> for Refuse<'_, '_> {
+    type Value = core::convert::Infallible;
+    fn deserialize<D: Deserializer<'de>>(self, _: D) -> Result<Self::Value, D::Error> {
+        Err(self.ctx.fail(self.path, self.kind))
+    }
+}
+
+/// Numbers, each counted as a weight when `weights` (see [`Ctx::weights`]).
+struct Numbers<'c> {
+    ctx: &'c Ctx,
+    weights: bool,
+}
+
+impl<'de> Elements<'de> for Numbers<'_> {
+    type Item = f64;
+    fn next<A: SeqAccess<'de>>(
+        &mut self,
+        seq: &mut A,
+        path: &Path<'_>,
+    ) -> Result<Option<f64>, A::Error> {
+        let read = seq.next_element_seed(Read(Scalar {
+            ctx: self.ctx,
+            path,
+            expected: "a number",
+            accept: Scalars::Number,
+        }))?;
+        match read {
+            Some(Value::Number(v)) => {
+                if self.weights {
+                    self.ctx.count(&self.ctx.weights, MAX_NODES, path)?;
+                }
+                Ok(Some(v))
+            }
+            None => Ok(None),
+            Some(_) => unreachable!("a number was asked for"),
+        }
+    }
+}
+
+/// Expressions at `depth`.
+struct Exprs<'c> {
+    ctx: &'c Ctx,
+    depth: usize,
+}
+
+impl<'de> Elements<'de> for Exprs<'_> {
+    type Item = Expr;
+    fn next<A: SeqAccess<'de>>(
+        &mut self,
+        seq: &mut A,
+        path: &Path<'_>,
+    ) -> Result<Option<Expr>, A::Error> {
+        seq.next_element_seed(Read(ExprReader {
+            ctx: self.ctx,
+            path,
+            depth: self.depth,
+        }))
+    }
+}
+
+/// Objects, each read by `O`.
+struct Objects<'c, O> {
+    ctx: &'c Ctx,
+    object: O,
+}
+
+impl<'de, O: Object> Elements<'de> for Objects<'_, O> {
+    type Item = O::Item;
+    fn next<A: SeqAccess<'de>>(
+        &mut self,
+        seq: &mut A,
+        path: &Path<'_>,
+    ) -> Result<Option<O::Item>, A::Error> {
+        seq.next_element_seed(Read(ObjectReader {
+            ctx: self.ctx,
+            path,
+            object: &mut self.object,
+        }))
+    }
+}
+
+/// The fields of one kind of object in a list (an observation, a bound, a task parameter).
+trait Object {
+    type Item;
+    const KEYS: &'static [&'static str];
+    /// The item before any field is read; `index` is its place in the list.
+    fn start(&mut self, index: usize) -> Self::Item;
+    /// Reads field `KEYS[i]`, at `path`, into `item`.
+    fn field<'de, A: MapAccess<'de>>(
+        &mut self,
+        ctx: &Ctx,
+        item: &mut Self::Item,
+        i: usize,
+        path: &Path<'_>,
+        map: &mut A,
+    ) -> Result<(), A::Error>;
+    /// What is wrong with the item once all its fields are read (a required one missing).
+    fn finish(&mut self, item: &Self::Item) -> Option<ErrorKind>;
+}
+
+/// One object of a list, at `path`, read by `O`.
+struct ObjectReader<'c, 'p, 'o, O> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+    object: &'o mut O,
+}
+
+impl<'de, O: Object> Accept<'de> for ObjectReader<'_, '_, '_, O> {
+    type Value = O::Item;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
+    }
+    fn path(&self) -> &Path<'_> {
+        self.path
+    }
+    fn expected(&self) -> &'static str {
+        "an object"
+    }
+    fn object<A: MapAccess<'de>>(self, map: A) -> Result<O::Item, A::Error> {
+        let (ctx, path, object) = (self.ctx, self.path, self.object);
+        let index = match path {
+            Path::Index(_, i) => *i,
+            _ => 0,
+        };
+        let mut item = object.start(index);
+        fields(ctx, path, O::KEYS, map, |i, at, map| {
+            object.field(ctx, &mut item, i, at, map)
+        })?;
+        match object.finish(&item) {
+            Some(kind) => Err(ctx.fail(path, kind)),
+            None => Ok(item),
+        }
+    }
+}
+
+/// An observation: `{name, low, high}`, each optional.
+struct ObsFields;
+
+impl Object for ObsFields {
+    type Item = (String, f64, f64);
+    const KEYS: &'static [&'static str] = &["name", "low", "high"];
+    fn start(&mut self, index: usize) -> Self::Item {
+        (format!("x{index}"), f64::NEG_INFINITY, f64::INFINITY)
+    }
+    fn field<'de, A: MapAccess<'de>>(
+        &mut self,
+        ctx: &Ctx,
+        item: &mut Self::Item,
+        i: usize,
+        path: &Path<'_>,
+        map: &mut A,
+    ) -> Result<(), A::Error> {
+        match i {
+            0 => item.0 = name(ctx, path, map, false)?.unwrap_or_default(),
+            1 => item.1 = bound(ctx, path, map)?,
+            _ => item.2 = bound(ctx, path, map)?,
+        }
+        Ok(())
+    }
+    fn finish(&mut self, _: &Self::Item) -> Option<ErrorKind> {
+        None
+    }
+}
+
+/// An action's bounds: `{low, high}`, both required.
+struct BoundFields;
+
+impl Object for BoundFields {
+    type Item = [Option<f64>; 2];
+    const KEYS: &'static [&'static str] = &["low", "high"];
+    fn start(&mut self, _: usize) -> Self::Item {
+        [None; 2]
+    }
+    fn field<'de, A: MapAccess<'de>>(
+        &mut self,
+        ctx: &Ctx,
+        item: &mut Self::Item,
+        i: usize,
+        path: &Path<'_>,
+        map: &mut A,
+    ) -> Result<(), A::Error> {
+        item[i] = Some(number(ctx, path, map)?);
+        Ok(())
+    }
+    fn finish(&mut self, item: &Self::Item) -> Option<ErrorKind> {
+        let i = item.iter().position(Option::is_none)?;
+        Some(ErrorKind::MissingField {
+            field: Self::KEYS[i],
+        })
+    }
+}
+
+/// A task parameter: `{name, value}`, both required.
+struct TaskFields;
+
+impl Object for TaskFields {
+    type Item = (Option<String>, Option<f64>);
+    const KEYS: &'static [&'static str] = &["name", "value"];
+    fn start(&mut self, _: usize) -> Self::Item {
+        (None, None)
+    }
+    fn field<'de, A: MapAccess<'de>>(
+        &mut self,
+        ctx: &Ctx,
+        item: &mut Self::Item,
+        i: usize,
+        path: &Path<'_>,
+        map: &mut A,
+    ) -> Result<(), A::Error> {
+        match i {
+            0 => item.0 = name(ctx, path, map, false)?,
+            _ => item.1 = Some(number(ctx, path, map)?),
+        }
+        Ok(())
+    }
+    fn finish(&mut self, item: &Self::Item) -> Option<ErrorKind> {
+        let field = match item {
+            (None, _) => "name",
+            (_, None) => "value",
+            _ => return None,
+        };
+        Some(ErrorKind::MissingField { field })
+    }
+}
+
+/// An array read by `elements` as the value of the current field, at most `limit` long.
+fn list<'de, A: MapAccess<'de>, E: Elements<'de>>(
+    ctx: &Ctx,
+    path: &Path<'_>,
+    map: &mut A,
+    limit: usize,
+    too_many: Counted,
+    elements: E,
+) -> Result<Vec<E::Item>, A::Error> {
+    map.next_value_seed(Read(Array {
+        ctx,
+        path,
+        limit,
+        too_many,
+        elements,
+    }))
+}
+
+/// `z`: an array of numbers, or `null`.
+struct Context<'c, 'p> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+}
+
+impl<'de> Accept<'de> for Context<'_, '_> {
+    type Value = Option<Vec<f64>>;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
+    }
+    fn path(&self) -> &Path<'_> {
+        self.path
+    }
+    fn expected(&self) -> &'static str {
+        "an array"
+    }
+    fn null<E: de::Error>(self) -> Result<Self::Value, E> {
+        Ok(None)
+    }
+    fn array<A: SeqAccess<'de>>(self, seq: A) -> Result<Self::Value, A::Error> {
+        let numbers = Array {
+            ctx: self.ctx,
+            path: self.path,
+            limit: MAX_Z,
+            too_many: Counted::ContextValues,
+            elements: Numbers {
+                ctx: self.ctx,
+                weights: false,
+            },
+        };
+        numbers.array(seq).map(Some)
+    }
+}
+
+/// The document: the policy object.
+struct PolicyReader<'c> {
+    ctx: &'c Ctx,
+}
+
+impl<'de> Accept<'de> for PolicyReader<'_> {
+    type Value = Policy;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
+    }
+    fn path(&self) -> &Path<'_> {
+        &Path::Root
+    }
+    fn expected(&self) -> &'static str {
+        "an object"
+    }
+    fn object<A: MapAccess<'de>>(self, map: A) -> Result<Policy, A::Error> {
+        const KEYS: &[&str] = &[
             "version",
             "family",
             "observations",
@@ -208,202 +952,293 @@ fn decode_policy(v: &Value) -> Result<Policy, PolicyError> {
             "z",
             "task",
             "actions",
-        ],
-    )?;
-    let version_path = Path::Field(&root, "version");
-    let version = map
-        .get("version")
-        .ok_or_else(|| version_path.err(ErrorKind::MissingVersion))?;
-    match version.as_u64() {
-        Some(v) if v == u64::from(FORMAT_VERSION) => {}
-        Some(v) => return Err(version_path.err(ErrorKind::UnsupportedVersion { found: v })),
-        None => return Err(wrong_type(&version_path, "a non-negative integer", version)),
-    }
-
-    let mut meta = Metadata::default();
-    match map.get("family") {
-        None | Some(Value::Null) => {}
-        Some(f) => meta.family = Some(string(f, &Path::Field(&root, "family"))?),
-    }
-
-    let obs_path = Path::Field(&root, "observations");
-    for (i, o) in array(required(map, "observations", &root)?, &obs_path)?
-        .iter()
-        .enumerate()
-    {
-        let p = Path::Index(&obs_path, i);
-        let o = object(o, &p, &["name", "low", "high"])?;
-        let field = |k: &'static str| o.get(k).map(|v| (v, Path::Field(&p, k)));
-        meta.obs_names.push(match field("name") {
-            Some((v, fp)) => string(v, &fp)?,
-            None => format!("x{i}"),
-        });
-        meta.obs_low.push(match field("low") {
-            Some((v, fp)) => bound(v, &fp)?,
-            None => f64::NEG_INFINITY,
-        });
-        meta.obs_high.push(match field("high") {
-            Some((v, fp)) => bound(v, &fp)?,
-            None => f64::INFINITY,
-        });
-    }
-
-    let actions_path = Path::Field(&root, "actions");
-    let actions_json = array(required(map, "actions", &root)?, &actions_path)?;
-    if actions_json.is_empty() {
-        return Err(actions_path.err(ErrorKind::EmptyPolicy));
-    }
-    if actions_json.len() > MAX_ACTIONS {
-        return Err(actions_path.err(ErrorKind::TooMany {
-            what: Counted::Actions,
-            limit: MAX_ACTIONS,
-        }));
-    }
-    let mut actions = Vec::with_capacity(actions_json.len());
-    for (i, a) in actions_json.iter().enumerate() {
-        actions.push(decode_expr(a, &Path::Index(&actions_path, i), 1)?);
-    }
-
-    match map.get("action_bounds") {
-        None => {
-            meta.action_low = alloc::vec![-1.0; actions.len()];
-            meta.action_high = alloc::vec![1.0; actions.len()];
-        }
-        Some(b) => {
-            let bp = Path::Field(&root, "action_bounds");
-            let b = array(b, &bp)?;
-            if b.len() != actions.len() {
-                return Err(bp.err(ErrorKind::LengthMismatch {
-                    what: "action_bounds",
-                    expected: actions.len(),
-                    found: b.len(),
-                }));
+        ];
+        let ctx = self.ctx;
+        let root = Path::Root;
+        let mut meta = Metadata::default();
+        let (mut version, mut observations, mut bounds, mut actions) = (false, false, None, None);
+        fields(ctx, &root, KEYS, map, |i, at, map| {
+            match KEYS[i] {
+                "version" => {
+                    let v = scalar(ctx, at, map, Scalars::Index, "a non-negative integer")?;
+                    match v {
+                        Value::Index(v) if v == u64::from(FORMAT_VERSION) => version = true,
+                        Value::Index(v) => {
+                            return Err(ctx.fail(at, ErrorKind::UnsupportedVersion { found: v }));
+                        }
+                        _ => unreachable!("an index was asked for"),
+                    }
+                }
+                "family" => meta.family = name(ctx, at, map, true)?,
+                "observations" => {
+                    let obs = list(
+                        ctx,
+                        at,
+                        map,
+                        MAX_OBS,
+                        Counted::Observations,
+                        Objects {
+                            ctx,
+                            object: ObsFields,
+                        },
+                    )?;
+                    for (name, low, high) in obs {
+                        meta.obs_names.push(name);
+                        meta.obs_low.push(low);
+                        meta.obs_high.push(high);
+                    }
+                    observations = true;
+                }
+                "action_bounds" => {
+                    let b = list(
+                        ctx,
+                        at,
+                        map,
+                        MAX_ACTIONS,
+                        Counted::Actions,
+                        Objects {
+                            ctx,
+                            object: BoundFields,
+                        },
+                    )?;
+                    bounds = Some(b);
+                }
+                "z" => meta.z = map.next_value_seed(Read(Context { ctx, path: at }))?,
+                "task" => {
+                    let task = list(
+                        ctx,
+                        at,
+                        map,
+                        MAX_TASK_PARAMS,
+                        Counted::TaskParameters,
+                        Objects {
+                            ctx,
+                            object: TaskFields,
+                        },
+                    )?;
+                    meta.task = task
+                        .into_iter()
+                        .map(|(k, v)| (k.unwrap_or_default(), v.unwrap_or_default()))
+                        .collect();
+                }
+                _ => {
+                    let a = list(
+                        ctx,
+                        at,
+                        map,
+                        MAX_ACTIONS,
+                        Counted::Actions,
+                        Exprs { ctx, depth: 1 },
+                    )?;
+                    actions = Some(a);
+                }
             }
-            for (i, lh) in b.iter().enumerate() {
-                let p = Path::Index(&bp, i);
-                let lh = object(lh, &p, &["low", "high"])?;
-                meta.action_low
-                    .push(number(required(lh, "low", &p)?, &Path::Field(&p, "low"))?);
-                meta.action_high
-                    .push(number(required(lh, "high", &p)?, &Path::Field(&p, "high"))?);
+            Ok(())
+        })?;
+        let field = |k: &'static str| Path::Field(&root, k);
+        if !version {
+            return Err(ctx.fail(&field("version"), ErrorKind::MissingVersion));
+        }
+        if !observations {
+            return Err(ctx.fail(
+                &root,
+                ErrorKind::MissingField {
+                    field: "observations",
+                },
+            ));
+        }
+        let Some(actions) = actions else {
+            return Err(ctx.fail(&root, ErrorKind::MissingField { field: "actions" }));
+        };
+        if actions.is_empty() {
+            return Err(ctx.fail(&field("actions"), ErrorKind::EmptyPolicy));
+        }
+        match bounds {
+            None => {
+                meta.action_low = alloc::vec![-1.0; actions.len()];
+                meta.action_high = alloc::vec![1.0; actions.len()];
+            }
+            Some(b) if b.len() != actions.len() => {
+                return Err(ctx.fail(
+                    &field("action_bounds"),
+                    ErrorKind::LengthMismatch {
+                        what: "action_bounds",
+                        expected: actions.len(),
+                        found: b.len(),
+                    },
+                ));
+            }
+            Some(b) => {
+                for [low, high] in b {
+                    meta.action_low.push(low.unwrap_or_default());
+                    meta.action_high.push(high.unwrap_or_default());
+                }
             }
         }
+        Ok(Policy { meta, actions })
     }
-
-    match map.get("z") {
-        None | Some(Value::Null) => {}
-        Some(z) => {
-            let zp = Path::Field(&root, "z");
-            let values = array(z, &zp)?
-                .iter()
-                .enumerate()
-                .map(|(i, v)| number(v, &Path::Index(&zp, i)))
-                .collect::<Result<Vec<_>, _>>()?;
-            meta.z = Some(values);
-        }
-    }
-
-    if let Some(t) = map.get("task") {
-        let tp = Path::Field(&root, "task");
-        for (i, kv) in array(t, &tp)?.iter().enumerate() {
-            let p = Path::Index(&tp, i);
-            let kv = object(kv, &p, &["name", "value"])?;
-            let name = string(required(kv, "name", &p)?, &Path::Field(&p, "name"))?;
-            let value = number(required(kv, "value", &p)?, &Path::Field(&p, "value"))?;
-            meta.task.push((name, value));
-        }
-    }
-
-    Ok(Policy { meta, actions })
 }
 
 /// One expression node at `depth` (the root is 1).
-fn decode_expr(v: &Value, path: &Path<'_>, depth: usize) -> Result<Expr, PolicyError> {
-    const EXPECTED: &str = "an expression (a number, {\"var\": i} or {\"op\": ...})";
-    if depth > MAX_DEPTH {
-        return Err(path.err(ErrorKind::TooDeep { limit: MAX_DEPTH }));
+struct ExprReader<'c, 'p> {
+    ctx: &'c Ctx,
+    path: &'p Path<'p>,
+    depth: usize,
+}
+
+/// What the `op` of an expression object names.
+#[derive(Clone, Copy, PartialEq)]
+enum Node {
+    Linear,
+    Product,
+    Quotient,
+    Call(Op),
+}
+
+impl<'de> Accept<'de> for ExprReader<'_, '_> {
+    type Value = Expr;
+    fn ctx(&self) -> &Ctx {
+        self.ctx
     }
-    let map = match v {
-        Value::Number(_) => return number(v, path).map(Expr::Const),
-        Value::Object(map) => map,
-        _ => return Err(wrong_type(path, EXPECTED, v)),
-    };
-    if let Some(index) = map.get("var") {
-        object(v, path, &["var"])?;
-        let ip = Path::Field(path, "var");
-        let i = index
-            .as_u64()
-            .ok_or_else(|| wrong_type(&ip, "a non-negative integer", index))?;
-        return Ok(Expr::Var(usize::try_from(i).unwrap_or(usize::MAX)));
+    fn path(&self) -> &Path<'_> {
+        self.path
     }
-    let Some(op_value) = map.get("op") else {
-        return Err(wrong_type(path, EXPECTED, v));
-    };
-    let op_path = Path::Field(path, "op");
-    let op = string(op_value, &op_path)?;
-    let args_path = Path::Field(path, "args");
-    let decode_args = |map: &Map<String, Value>| -> Result<Vec<Expr>, PolicyError> {
-        array(required(map, "args", path)?, &args_path)?
-            .iter()
-            .enumerate()
-            .map(|(k, a)| decode_expr(a, &Path::Index(&args_path, k), depth + 1))
-            .collect()
-    };
-    let exact_pair = |map: &Map<String, Value>, name: &'static str| {
-        object(v, path, &["op", "args"])?;
-        let args = decode_args(map)?;
-        match <[Expr; 2]>::try_from(args) {
-            Ok([a, b]) => Ok((Box::new(a), Box::new(b))),
-            Err(args) => Err(args_path.err(ErrorKind::WrongArity {
-                function: name,
-                expected: 2,
-                found: args.len(),
-            })),
+    fn expected(&self) -> &'static str {
+        "an expression (a number, {\"var\": i} or {\"op\": ...})"
+    }
+    fn start<E: de::Error>(&self) -> Result<(), E> {
+        if self.depth > MAX_DEPTH {
+            return Err(self
+                .ctx
+                .fail(self.path, ErrorKind::TooDeep { limit: MAX_DEPTH }));
         }
-    };
-    match op.as_str() {
-        "linear" => {
-            object(v, path, &["op", "weights", "args", "bias"])?;
-            let wp = Path::Field(path, "weights");
-            let weights = array(required(map, "weights", path)?, &wp)?
-                .iter()
-                .enumerate()
-                .map(|(k, w)| number(w, &Path::Index(&wp, k)))
-                .collect::<Result<Vec<_>, _>>()?;
-            let args = decode_args(map)?;
+        self.ctx.count(&self.ctx.nodes, MAX_NODES, self.path)
+    }
+    fn number<E: de::Error>(self, v: Num) -> Result<Expr, E> {
+        Ok(Expr::Const(v.to_f64()))
+    }
+    fn object<A: MapAccess<'de>>(self, map: A) -> Result<Expr, A::Error> {
+        const KEYS: &[&str] = &["var", "op", "args", "weights", "bias"];
+        let (ctx, path) = (self.ctx, self.path);
+        let mut var = None;
+        let mut node = None;
+        let mut args = None;
+        let mut weights = None;
+        let mut bias = None;
+        fields(ctx, path, KEYS, map, |i, at, map| {
+            match i {
+                0 => match scalar(ctx, at, map, Scalars::Index, "a non-negative integer")? {
+                    Value::Index(v) => var = Some(usize::try_from(v).unwrap_or(usize::MAX)),
+                    _ => unreachable!("an index was asked for"),
+                },
+                1 => node = Some(op(ctx, at, map)?),
+                2 => {
+                    let exprs = Exprs {
+                        ctx,
+                        depth: self.depth + 1,
+                    };
+                    args = Some(list(ctx, at, map, usize::MAX, Counted::Nodes, exprs)?);
+                }
+                3 => {
+                    let numbers = Numbers { ctx, weights: true };
+                    weights = Some(list(ctx, at, map, usize::MAX, Counted::Nodes, numbers)?);
+                }
+                _ => bias = Some(number(ctx, at, map)?),
+            }
+            Ok(())
+        })?;
+        // Fields that the kind of node does not have, in the order of `KEYS`.
+        let present = [
+            var.is_some(),
+            node.is_some(),
+            args.is_some(),
+            weights.is_some(),
+            bias.is_some(),
+        ];
+        let unknown = |allowed: &[usize]| -> Result<(), A::Error> {
+            match (0..KEYS.len()).find(|i| present[*i] && !allowed.contains(i)) {
+                Some(i) => Err(ctx.fail(
+                    &Path::Field(path, KEYS[i]),
+                    ErrorKind::UnknownField {
+                        field: KEYS[i].into(),
+                    },
+                )),
+                None => Ok(()),
+            }
+        };
+        if let Some(v) = var {
+            unknown(&[0])?;
+            return Ok(Expr::Var(v));
+        }
+        let Some(node) = node else {
+            return Err(self.wrong("an object"));
+        };
+        let args_path = Path::Field(path, "args");
+        let arity = |function: &'static str, expected: usize, args: Vec<Expr>| {
+            if args.len() == expected {
+                Ok(args)
+            } else {
+                Err(ctx.fail(
+                    &args_path,
+                    ErrorKind::WrongArity {
+                        function,
+                        expected,
+                        found: args.len(),
+                    },
+                ))
+            }
+        };
+        let required = |field: &'static str| ctx.fail(path, ErrorKind::MissingField { field });
+        if node == Node::Linear {
+            unknown(&[1, 2, 3, 4])?;
+            let weights = weights.ok_or_else(|| required("weights"))?;
+            let args = args.ok_or_else(|| required("args"))?;
             if args.len() != weights.len() {
-                return Err(args_path.err(ErrorKind::LengthMismatch {
-                    what: "args",
-                    expected: weights.len(),
-                    found: args.len(),
-                }));
+                return Err(ctx.fail(
+                    &args_path,
+                    ErrorKind::LengthMismatch {
+                        what: "args",
+                        expected: weights.len(),
+                        found: args.len(),
+                    },
+                ));
             }
-            let bias = match map.get("bias") {
-                Some(b) => number(b, &Path::Field(path, "bias"))?,
-                None => 0.0,
-            };
-            Ok(Expr::Linear {
+            return Ok(Expr::Linear {
                 terms: weights.into_iter().zip(args).collect(),
-                bias,
-            })
+                bias: bias.unwrap_or(0.0),
+            });
         }
-        "product" => exact_pair(map, "product").map(|(a, b)| Expr::Product(a, b)),
-        "quotient" => exact_pair(map, "quotient").map(|(a, b)| Expr::Quotient(a, b)),
-        "tanh" => Err(op_path.err(ErrorKind::MisplacedTanh)),
-        name => {
-            let op = Op::from_name(name)
-                .ok_or_else(|| op_path.err(ErrorKind::UnknownFunction { name: name.into() }))?;
-            object(v, path, &["op", "args"])?;
-            let args = decode_args(map)?;
-            if args.len() != op.arity() {
-                return Err(args_path.err(ErrorKind::WrongArity {
-                    function: op.name(),
-                    expected: op.arity(),
-                    found: args.len(),
-                }));
-            }
-            Ok(Expr::Call(op, args))
-        }
+        unknown(&[1, 2])?;
+        let args = args.ok_or_else(|| required("args"))?;
+        let pair =
+            |name: &'static str, args: Vec<Expr>| -> Result<(Box<Expr>, Box<Expr>), A::Error> {
+                let [a, b] = <[Expr; 2]>::try_from(arity(name, 2, args)?)
+                    .unwrap_or_else(|_| unreachable!("two arguments were checked"));
+                Ok((Box::new(a), Box::new(b)))
+            };
+        Ok(match node {
+            Node::Product => pair("product", args).map(|(a, b)| Expr::Product(a, b))?,
+            Node::Quotient => pair("quotient", args).map(|(a, b)| Expr::Quotient(a, b))?,
+            Node::Call(op) => Expr::Call(op, arity(op.name(), op.arity(), args)?),
+            Node::Linear => unreachable!("read above"),
+        })
+    }
+}
+
+/// The `op` of an expression object.
+fn op<'de, A: MapAccess<'de>>(ctx: &Ctx, path: &Path<'_>, map: &mut A) -> Result<Node, A::Error> {
+    let Value::Str(name) = scalar(ctx, path, map, Scalars::Str, "a string")? else {
+        unreachable!("a string was asked for");
+    };
+    match name.text.as_str() {
+        "linear" => Ok(Node::Linear),
+        "product" => Ok(Node::Product),
+        "quotient" => Ok(Node::Quotient),
+        "tanh" => Err(ctx.fail(path, ErrorKind::MisplacedTanh)),
+        other => match Op::from_name(other) {
+            Some(op) if name.whole => Ok(Node::Call(op)),
+            _ => Err(ctx.fail(path, ErrorKind::UnknownFunction { name: name.text })),
+        },
     }
 }
 

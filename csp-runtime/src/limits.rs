@@ -39,3 +39,23 @@ pub const MAX_TEXT_LEN: usize = 4 << 20;
 
 /// Longest JSON policy accepted, in bytes (about 90 bytes per node at worst).
 pub const MAX_JSON_LEN: usize = 16 << 20;
+
+/// Longest string token of a JSON policy, in bytes as written (quotes excluded). The longest
+/// string a valid policy has is a name of [`MAX_NAME_LEN`] bytes, six times longer at most when
+/// written with `\u` escapes; a longer string is refused before anything is read, since
+/// serde_json would unescape it into a buffer of its own length.
+pub const MAX_JSON_STRING_LEN: usize = 1024;
+
+/// Most heap memory the parsers hold at once while reading one input (the input itself not
+/// counted), in bytes, for every input within [`MAX_TEXT_LEN`] or [`MAX_JSON_LEN`], whether it
+/// is accepted or refused: 16 MiB.
+///
+/// Both parsers check every limit as they read, so what they hold is the policy being built,
+/// at most [`MAX_NODES`] nodes, never a document larger than the policy it describes: JSON is
+/// deserialized straight into the policy (no `serde_json::Value` in between) and refused at the
+/// first node, weight or list item past a limit, and the text parser counts the variables and
+/// calls a formula writes. `tests/memory.rs` measures the peak with a counting allocator on the
+/// largest valid policies (3 to 5 MiB) and on inputs of the size limit built to allocate in
+/// proportion to their length (a million arguments, wide or deep arrays, long strings: under
+/// 5 MiB).
+pub const MAX_PARSE_MEMORY: usize = 16 << 20;

@@ -180,11 +180,31 @@ fn too_long_input() {
 fn empty_policy() {
     let e = Policy::parse(HEAD).unwrap_err();
     assert_eq!(e.kind, ErrorKind::EmptyPolicy);
-    assert_eq!(e.line, 5, "after the last line");
+    assert_eq!(
+        (e.line, e.column),
+        (3, 7),
+        "just after the last line's text"
+    );
     assert_eq!(
         Policy::parse("").unwrap_err().kind,
         ErrorKind::MissingVersion
     );
+}
+
+#[test]
+fn the_end_of_the_input_is_on_its_last_line() {
+    let at = |text: &str| {
+        let e = Policy::parse(text).unwrap_err();
+        (e.line, e.column)
+    };
+    assert_eq!(at(""), (1, 1));
+    assert_eq!(at("\n"), (1, 1));
+    assert_eq!(at("# only a comment"), (1, 17));
+    assert_eq!(at("version: 1"), (1, 11));
+    assert_eq!(at("version: 1\n"), (1, 11));
+    assert_eq!(at("version: 1\r\n"), (1, 11));
+    assert_eq!(at("version: 1\n\n"), (2, 1));
+    assert_eq!(at("version: 1\nobs x0 # é\n"), (2, 11));
 }
 
 #[test]
@@ -409,9 +429,9 @@ fn json_errors_carry_the_path() {
         (ErrorKind::MissingVersion, "version")
     );
 
-    let (kind, path) = json_err(&format!(
-        r#"{{{OBS}, "actions": [1], "observations": [{{"name": "a", "low": "-infinity"}}]}}"#
-    ));
+    let (kind, path) = json_err(
+        r#"{"version": 1, "actions": [1], "observations": [{"name": "a", "low": "-infinity"}]}"#,
+    );
     assert!(matches!(kind, ErrorKind::WrongType { .. }));
     assert_eq!(path, "observations[0].low");
 }
@@ -424,10 +444,97 @@ fn json_syntax_errors_carry_line_and_column() {
     };
     assert_eq!((line, column), (3, 17));
     assert_eq!(path, "");
-    let (kind, _) = json_err(&"[".repeat(100_000));
-    assert!(
-        matches!(kind, ErrorKind::JsonSyntax { .. }),
-        "recursion limit"
+    // Read as it streams: deep nesting is refused where it starts, without recursing into it.
+    let (kind, path) = json_err(&"[".repeat(100_000));
+    assert_eq!(
+        (kind, path.as_str()),
+        (
+            ErrorKind::WrongType {
+                expected: "an object",
+                found: "an array"
+            },
+            ""
+        )
+    );
+    let (kind, path) = json_err(&format!(r#"{{{OBS}, "actions": {}"#, "[".repeat(100_000)));
+    assert!(matches!(kind, ErrorKind::WrongType { .. }), "{kind:?}");
+    assert_eq!(path, "actions[0]");
+}
+
+#[test]
+fn json_end_of_input_errors_are_on_the_last_line() {
+    let at = |text: &str| match Policy::from_json(text).unwrap_err().kind {
+        ErrorKind::JsonSyntax { line, column, .. } => (line, column),
+        kind => panic!("{kind:?}"),
+    };
+    assert_eq!(at(""), (1, 1));
+    assert_eq!(at("\n"), (1, 1));
+    assert_eq!(at("  "), (1, 3));
+    assert_eq!(at("{"), (1, 2));
+    assert_eq!(at("{\n"), (1, 2));
+    assert_eq!(at("{\n  \"version\": 1,\n"), (2, 16));
+    assert_eq!(at("{\"version\": 1, \"family\": \"ab"), (1, 29));
+}
+
+#[test]
+fn json_strings_longer_than_any_field_are_refused_before_reading() {
+    use csp_runtime::limits::MAX_JSON_STRING_LEN;
+    let with = |s: &str| format!("{{\n  {OBS},\n  \"family\": \"{s}\", \"actions\": [0]}}");
+    let long = "a".repeat(MAX_JSON_STRING_LEN + 1);
+    match Policy::from_json(&with(&long)).unwrap_err().kind {
+        ErrorKind::JsonSyntax { line, column, .. } => assert_eq!((line, column), (3, 13)),
+        kind => panic!("{kind:?}"),
+    }
+    // At the limit the string is read (and refused as a name, being too long for one).
+    let at_limit = "a".repeat(MAX_JSON_STRING_LEN);
+    let (kind, path) = json_err(&with(&at_limit));
+    assert!(matches!(kind, ErrorKind::InvalidName { .. }), "{kind:?}");
+    assert_eq!(path, "family");
+    // Escaped quotes do not end a string.
+    let quotes = "\\\"".repeat(MAX_JSON_STRING_LEN / 2 + 1);
+    assert!(matches!(
+        Policy::from_json(&with(&quotes)).unwrap_err().kind,
+        ErrorKind::JsonSyntax { .. }
+    ));
+}
+
+#[test]
+fn duplicate_json_keys_are_errors() {
+    let dup = |text: &str| match Policy::from_json(text) {
+        Err(e) => (e.kind, e.path),
+        Ok(p) => panic!("accepted {text}: {p:?}"),
+    };
+    let duplicate = |key: &str| ErrorKind::Duplicate {
+        what: format!("JSON key `{key}`"),
+    };
+    let (kind, path) = dup(&format!(
+        r#"{{{OBS}, "actions": [{{"var": 0, "var": 1}}]}}"#
+    ));
+    assert_eq!((kind, path.as_str()), (duplicate("var"), "actions[0].var"));
+    // Escapes spell the same key.
+    let (kind, path) = dup(&format!(
+        r#"{{{OBS}, "actions": [{{"var": 0, "v\u0061r": 1}}]}}"#
+    ));
+    assert_eq!((kind, path.as_str()), (duplicate("var"), "actions[0].var"));
+    let (kind, path) = dup(&format!(r#"{{{OBS}, "actions": [1], "actions": [2]}}"#));
+    assert_eq!((kind, path.as_str()), (duplicate("actions"), "actions"));
+    let (kind, path) = dup(&format!(
+        r#"{{{OBS}, "actions": [{{"op": "sin", "op": "cos", "args": [1]}}]}}"#
+    ));
+    assert_eq!((kind, path.as_str()), (duplicate("op"), "actions[0].op"));
+    let (kind, path) = dup(&format!(
+        r#"{{{OBS}, "actions": [0], "task": [{{"name": "k", "value": 1, "value": 2}}]}}"#
+    ));
+    assert_eq!((kind, path.as_str()), (duplicate("value"), "task[0].value"));
+    let (kind, path) = dup(r#"{"version": 1, "version": 1, "observations": [], "actions": [0]}"#);
+    assert_eq!((kind, path.as_str()), (duplicate("version"), "version"));
+    let e = Policy::from_json(&format!(
+        r#"{{{OBS}, "actions": [{{"op": "linear", "weights": [1], "args": [1], "bias": 0, "bias": 1}}]}}"#
+    ))
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "at actions[0].bias: JSON key `bias` is given twice"
     );
 }
 

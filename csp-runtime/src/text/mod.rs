@@ -61,17 +61,20 @@
 //!   ([`crate::Expr::Linear`]); `e / 2` stays an exact quotient.
 //!
 //! Constant arithmetic is folded while parsing (`2*3` is `6`), nested linear combinations are
-//! merged and written-out sums keep their order: the parser builds the canonical form of
-//! [`crate::canon`]. The printer writes every canonical tree so that it parses back to the same
+//! merged, and written-out sums keep the order of their non-constant terms, their constants
+//! summed into the bias that the evaluators add first (`x0 + x1 + 1` is `(1 + x0) + x1`): the
+//! parser builds the canonical form of [`crate::canon`]. The printer writes every canonical tree so that it parses back to the same
 //! tree, with numbers in the shortest form that reads back to the same `f64` (an exponent below
 //! 1e-5 and from 1e16 on).
 //!
 //! # Errors and limits
 //!
 //! Every error is a [`crate::ParseError`] with a 1-based line and column and a typed
-//! [`crate::ErrorKind`]. The limits of [`crate::limits`] apply: input length, nesting depth
-//! (parentheses and calls, and the depth of the tree built), number of actions, observations and
-//! nodes.
+//! [`crate::ErrorKind`]; one about what is missing at the end (the version, a formula) points
+//! just after the last character of the last line. The limits of [`crate::limits`] apply:
+//! input length, nesting depth (parentheses and calls, and the depth of the tree built), number
+//! of actions, observations and nodes, the nodes counted as the variables and calls a formula
+//! writes while it is read (so that nothing past the limit is built).
 
 mod lex;
 mod parse;

@@ -115,7 +115,18 @@ pub(crate) fn parse_policy(text: &str) -> Result<Policy, ParseError> {
             line: line_count,
         })?;
     }
-    state.finish(line_count + 1)
+    state.finish(text)
+}
+
+/// The 1-based line and column just after the end of `text`, on its last line: a final line
+/// break (`\n` or `\r\n`) ends the last line rather than starting another one. An error about
+/// what is missing at the end (no version, no formula) points here.
+fn end_position(text: &str) -> (usize, usize) {
+    let (line, _) = crate::json::end_position(text.as_bytes());
+    let body = text.strip_suffix('\n').unwrap_or(text);
+    let body = body.strip_suffix('\r').unwrap_or(body);
+    let last = body.rfind('\n').map_or(body, |i| &body[i + 1..]);
+    (line, last.chars().count() + 1)
 }
 
 /// The first line of `text` without its comment and line end, and the text after its `\n`
@@ -470,6 +481,7 @@ impl State {
             obs_dim: self.obs.len(),
             nest: 0,
             work: 0,
+            written: MAX_NODES - self.nodes,
             deferred: None,
         };
         let parsed = parser.sum().and_then(|n| {
@@ -492,11 +504,10 @@ impl State {
         Ok(())
     }
 
-    fn finish(mut self, end_line: usize) -> Result<Policy, ParseError> {
-        let at_end = |kind| ParseError {
-            kind,
-            line: end_line,
-            column: 1,
+    fn finish(mut self, text: &str) -> Result<Policy, ParseError> {
+        let at_end = |kind| {
+            let (line, column) = end_position(text);
+            ParseError { kind, line, column }
         };
         if !self.seen_version {
             return Err(at_end(ErrorKind::MissingVersion));
@@ -766,6 +777,12 @@ struct ExprParser<'a> {
     nest: usize,
     /// Terms copied so far (see [`MAX_WORK`]).
     work: usize,
+    /// How many more variables and calls the formula may write: the policy's nodes left under
+    /// [`MAX_NODES`]. Every written variable and call is a node of the tree unless folding drops
+    /// it (`0*x0`), so this refuses a formula past the limit while it is read, before a sum of
+    /// a million terms or a call of a million arguments is built (the memory ceiling of
+    /// [`crate::limits::MAX_PARSE_MEMORY`]).
+    written: usize,
     /// The first semantic error of the formula (an unknown name, a variable beyond the
     /// observation size, a call with the wrong arity), kept while parsing goes on: a syntax
     /// error anywhere in the formula is the more useful report, because fixing the name first
@@ -951,7 +968,10 @@ impl<'a> ExprParser<'a> {
         }
         self.rest = rest;
         let index = match numbered_index(word, b'x') {
-            Some(Some(index)) if index < self.obs_dim => return Ok(Node::leaf(Expr::Var(index))),
+            Some(Some(index)) if index < self.obs_dim => {
+                self.write(s)?;
+                return Ok(Node::leaf(Expr::Var(index)));
+            }
             Some(Some(index)) => ErrorKind::VariableOutOfRange {
                 index,
                 obs_dim: self.obs_dim,
@@ -975,13 +995,20 @@ impl<'a> ExprParser<'a> {
                 None
             }
         };
+        self.write(s)?;
         self.enter(paren)?;
-        let mut args = Vec::with_capacity(op.map_or(1, Op::arity));
+        // Arguments past the operator's arity are parsed for their syntax and counted, not kept.
+        let arity = op.map_or(0, Op::arity);
+        let mut args = Vec::with_capacity(arity);
+        let mut found = 0;
         let mut deepest = 0;
         loop {
             let arg = self.sum()?;
             deepest = deepest.max(arg.depth);
-            args.push(arg.into_expr());
+            found += 1;
+            if args.len() < arity {
+                args.push(arg.into_expr());
+            }
             let after = ws(self.rest);
             if let Some(a) = after.strip_prefix(',') {
                 self.rest = a;
@@ -997,16 +1024,31 @@ impl<'a> ExprParser<'a> {
             // Already deferred: the arguments were parsed for their syntax only.
             return Ok(Node::leaf(Expr::Var(0)));
         };
-        if args.len() != op.arity() {
+        if found != op.arity() {
             let kind = ErrorKind::WrongArity {
                 function: op.name(),
                 expected: op.arity(),
-                found: args.len(),
+                found,
             };
             return Ok(self.defer(s, kind));
         }
         check_depth(deepest + 1, s)?;
         Ok(Node::new(Expr::call(op, args), deepest + 1))
+    }
+
+    /// Counts one written variable or call, at `at`, against [`ExprParser::written`].
+    fn write(&mut self, at: &'a str) -> Result<(), Fail<'a>> {
+        if self.written == 0 {
+            return fail(
+                at,
+                ErrorKind::TooMany {
+                    what: Counted::Nodes,
+                    limit: MAX_NODES,
+                },
+            );
+        }
+        self.written -= 1;
+        Ok(())
     }
 
     /// One level deeper into parentheses or a call.
