@@ -15,7 +15,7 @@
 //!    where [`interval`] arithmetic proves they cannot bind on the box.
 //! 5. [`verify`]: the formula against the network's own forward pass (candle, f64) on states
 //!    from the box and from rollouts; [`export`] runs stages 2-5 and refuses on mismatch.
-//! 6. [`mod@print`]: Rust, LaTeX and text (JSON is csp-runtime's own format).
+//! 6. [`mod@print`]: Rust, C, LaTeX and text (JSON is csp-runtime's own format).
 //!
 //! [`reprint`] prints an existing policy file in another format (`--policy`), without a model.
 //! [`stats`] summarises many tasks of a run like the paper's tables; [`model`] is the trait

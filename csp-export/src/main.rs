@@ -4,8 +4,9 @@
 use anyhow::{Context, Result, anyhow};
 use clap::{Parser, ValueEnum};
 use csp_export::export::{Digits, ExportError, ExportOptions, Exported, export_task};
+use csp_export::print::c::{self, COptions};
 use csp_export::print::rust::RustOptions;
-use csp_export::print::{self, Format};
+use csp_export::print::{self, Format, PrintOptions};
 use csp_export::prune::{DEFAULT_MAX_NODES, DEFAULT_MIN_WEIGHT, PruneError, PruneOptions};
 use csp_export::stats::{self, TaskStats};
 use csp_export::verify::DEFAULT_TOLERANCE;
@@ -33,6 +34,11 @@ verification passes.
 With --policy FILE an existing policy (csp-runtime's text or JSON format, e.g. one edited by
 hand) is printed in another format instead, with no model: `csp-export --policy p.txt -o p.rs`.
 
+`--format c` (or `-o policy.h`) prints a header-only C99 policy, also valid C++:
+`csp_policy_act(const double *obs, double *action)` and `csp_policy_act_f32` (float), equal to
+csp-runtime's evaluation bit for bit; --c-prefix renames them for a second policy in the same
+translation unit.
+
 With --all-test-tasks (and --model) every test task of the run is exported: --stats prints the
 paper's statistics (selected paths per task and action, paths selected in at least 90% of
 tasks, operation counts against the PEARL actor), -o DIR writes one file per task.
@@ -51,6 +57,8 @@ enum FormatArg {
     Latex,
     /// a readable report that is also csp-runtime's text format
     Text,
+    /// a header-only C99 policy, also valid C++ (double and float functions, no libm)
+    C,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -77,7 +85,7 @@ struct Args {
     #[arg(long, value_name = "PATH", required_if_eq("all_test_tasks", "true"))]
     model: Option<PathBuf>,
 
-    /// Output format [default: from -o's extension (.json .rs .tex .txt), else rust]
+    /// Output format [default: from -o's extension (.json .rs .h .tex .txt), else rust]
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
 
@@ -129,6 +137,12 @@ struct Args {
     /// Float types of the Rust functions
     #[arg(long, value_enum, default_value = "both")]
     rust_float: FloatArg,
+
+    /// Prefix of the C header's names: functions NAME_act, NAME_act_f32, NAME_pre_tanh,
+    /// NAME_pre_tanh_f32, macros NAME_OBS_DIM, ... upper-cased, include guard NAME_H (with
+    /// --all-test-tasks, NAME_task_NN per file). A lowercase C identifier
+    #[arg(long, value_name = "NAME", default_value = c::DEFAULT_PREFIX)]
+    c_prefix: String,
 
     /// Device for the model: cpu or cuda (needs the `cuda` feature)
     #[arg(long, default_value = "cpu")]
@@ -255,8 +269,8 @@ fn run(args: &Args) -> Result<(), Failure> {
         (None, Some(out)) if !args.all_test_tasks => {
             Format::from_extension(out).ok_or_else(|| {
                 Failure::usage(anyhow!(
-                    "-o {}: cannot tell the format from the extension (use .json, .rs, .tex or \
-                 .txt, or --format)",
+                    "-o {}: cannot tell the format from the extension (use .json, .rs, .h, .tex \
+                 or .txt, or --format)",
                     out.display()
                 ))
             })?
@@ -275,15 +289,21 @@ fn run(args: &Args) -> Result<(), Failure> {
             args.min_weight
         )));
     }
-    let rust_opts = RustOptions {
-        f64: args.rust_float != FloatArg::F32,
-        f32: args.rust_float != FloatArg::F64,
+    c::check_prefix(&args.c_prefix).map_err(|e| Failure::usage(anyhow!("--c-prefix: {e}")))?;
+    let print_opts = PrintOptions {
+        rust: RustOptions {
+            f64: args.rust_float != FloatArg::F32,
+            f32: args.rust_float != FloatArg::F64,
+        },
+        c: COptions {
+            prefix: args.c_prefix.clone(),
+        },
     };
     if let Some(path) = &args.policy {
-        return reprint(path, format, rust_opts, args.output.as_deref());
+        return reprint(path, format, &print_opts, args.output.as_deref());
     }
     let digits = args.digits.unwrap_or(match format {
-        Format::Json | Format::Rust => Digits::Exact,
+        Format::Json | Format::Rust | Format::C => Digits::Exact,
         Format::Latex | Format::Text => Digits::Auto,
     });
     let mut opts = ExportOptions {
@@ -302,7 +322,7 @@ fn run(args: &Args) -> Result<(), Failure> {
     let dev = device(&args.device)?;
 
     if args.all_test_tasks {
-        return all_test_tasks(args, &dev, format, &opts, rust_opts);
+        return all_test_tasks(args, &dev, format, &opts, &print_opts);
     }
     let ctx_path = args.task.as_deref().expect("clap requires --task");
     let ctx = context::load_context(ctx_path).map_err(Failure::input)?;
@@ -321,7 +341,7 @@ fn run(args: &Args) -> Result<(), Failure> {
         .map_err(Failure::input)?;
     let exported = export_task(&model, &input, &opts)
         .map_err(|e| export_failure(e, &ctx_path.display().to_string()))?;
-    let text = render(&exported, format, rust_opts);
+    let text = render(&exported, format, &print_opts);
     write_out(args.output.as_deref(), &text)?;
     // After the output, so that a failure stays one line; the model may not be where the
     // context was written, so say which one this is.
@@ -333,11 +353,11 @@ fn run(args: &Args) -> Result<(), Failure> {
 fn reprint(
     path: &Path,
     format: Format,
-    rust_opts: RustOptions,
+    opts: &PrintOptions,
     output: Option<&Path>,
 ) -> Result<(), Failure> {
     let policy = reprint::load(path).map_err(|e| Failure::input(anyhow!(e)))?;
-    let text = reprint::print(&policy, &path.display().to_string(), format, rust_opts);
+    let text = reprint::print(&policy, &path.display().to_string(), format, opts.clone());
     write_out(output, &text)
 }
 
@@ -352,6 +372,7 @@ fn to_format(f: FormatArg) -> Format {
     match f {
         FormatArg::Json => Format::Json,
         FormatArg::Rust => Format::Rust,
+        FormatArg::C => Format::C,
         FormatArg::Latex => Format::Latex,
         FormatArg::Text => Format::Text,
     }
@@ -363,8 +384,8 @@ fn load_model(path: &Path, dev: &candle_core::Device) -> Result<CspModel, Failur
         .map_err(Failure::input)
 }
 
-fn render(e: &Exported, format: Format, rust_opts: RustOptions) -> String {
-    print::render(&e.document(), format, rust_opts, &e.obs_latex)
+fn render(e: &Exported, format: Format, opts: &PrintOptions) -> String {
+    print::render(&e.document(), format, opts.clone(), &e.obs_latex)
 }
 
 fn all_test_tasks(
@@ -372,7 +393,7 @@ fn all_test_tasks(
     dev: &candle_core::Device,
     format: Format,
     opts: &ExportOptions,
-    rust_opts: RustOptions,
+    print_opts: &PrintOptions,
 ) -> Result<(), Failure> {
     if !args.stats && args.output.is_none() {
         return Err(Failure::usage(anyhow!(
@@ -395,7 +416,10 @@ fn all_test_tasks(
             .enumerate()
             .map(|(k, e)| {
                 let name = format!("task-{k:02}.{}", format.extension());
-                (dir.join(name), render(e, format, rust_opts))
+                // One prefix per task, so that the C headers can share a translation unit.
+                let mut task_opts = print_opts.clone();
+                task_opts.c.prefix = format!("{}_task_{k:02}", print_opts.c.prefix);
+                (dir.join(name), render(e, format, &task_opts))
             })
             .collect(),
         None => Vec::new(),

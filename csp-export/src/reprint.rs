@@ -2,14 +2,13 @@
 //!
 //! For a policy that exists already (exported earlier, written or edited by hand, in
 //! csp-runtime's text or JSON format) there is no network to prune or verify against, so the
-//! formulas are printed as they are: the generated Rust calls the same guarded operators and
-//! kernels as csp-runtime and equals its evaluation bit for bit. The observation bounds are the
+//! formulas are printed as they are: the generated Rust and C call the same guarded operators
+//! and kernels as csp-runtime and equal its evaluation bit for bit. The observation bounds are the
 //! domain the LaTeX printer reads, as for an export, to write `exp` and `log` as the plain
 //! functions where their clamp cannot bind.
 
 use crate::interval::Interval;
-use crate::print::rust::RustOptions;
-use crate::print::{Document, Format};
+use crate::print::{Document, Format, PrintOptions};
 use crate::stats;
 use csp_runtime::Policy;
 use csp_runtime::limits::{MAX_JSON_LEN, MAX_TEXT_LEN};
@@ -93,12 +92,18 @@ pub fn document<'a>(policy: &'a Policy, source: &str) -> Document<'a> {
     }
 }
 
-/// `policy`, read from `source`, printed in `format`: what `csp-export --policy` writes.
-pub fn print(policy: &Policy, source: &str, format: Format, rust_opts: RustOptions) -> String {
+/// `policy`, read from `source`, printed in `format` with `opts` (a
+/// [`PrintOptions`], or `RustOptions` alone): what `csp-export --policy` writes.
+pub fn print(
+    policy: &Policy,
+    source: &str,
+    format: Format,
+    opts: impl Into<PrintOptions>,
+) -> String {
     crate::print::render(
         &document(policy, source),
         format,
-        rust_opts,
+        opts,
         &latex_names(policy),
     )
 }

@@ -178,6 +178,7 @@ fn the_format_follows_the_output_extension() {
         ("tex", "% Closed-form CSP policy"),
         ("txt", "# CSP policy"),
         ("json", "{"),
+        ("h", "/*\n * Closed-form CSP policy"),
     ] {
         let path = f.dir.path().join(format!("policy.{ext}"));
         let out = run_in(f.dir.path(), &["--task", "ctx.json", "-o", s(&path)]);

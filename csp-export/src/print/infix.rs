@@ -1,4 +1,4 @@
-//! The infix printer shared by the Rust and text targets: `b + w * e - v * f`, calls as
+//! The infix printer shared by the Rust, C and text targets: `b + w * e - v * f`, calls as
 //! `name(a, b)`.
 //!
 //! A target supplies a [`Spelling`] (variable names, number literals, function names, and
@@ -20,13 +20,27 @@ pub trait Spelling {
     fn function(&self, op: Op) -> Option<String>;
     /// Whether a sum is written bias first (`b + w x`) or last (`w x + b`).
     fn bias_first(&self) -> bool;
+    /// Whether a zero bias is written where csp-runtime's compiled program adds it
+    /// ([`super::writes_bias`]), so that results keep the program's sign of zero.
+    fn zero_bias(&self) -> bool {
+        false
+    }
 }
 
 /// Precedences of infix targets: `a / b` binds like `a * b`; `1e-5` is an atom.
 pub const INFIX: PrecTable = PrecTable {
     quotient: Prec::Product,
     scientific: Prec::Atom,
+    zero_bias: false,
 };
+
+/// The precedences of the target `sp`.
+fn table(sp: &dyn Spelling) -> PrecTable {
+    PrecTable {
+        zero_bias: sp.zero_bias(),
+        ..INFIX
+    }
+}
 
 /// Prints `e`.
 pub fn print(e: &Expr, sp: &dyn Spelling) -> String {
@@ -40,7 +54,7 @@ fn operand_str(e: &Expr, sp: &dyn Spelling, need: Prec) -> String {
 
 /// Prints `e` and returns how the printed form binds.
 pub fn print_prec(e: &Expr, sp: &dyn Spelling) -> (String, Prec) {
-    let prec = precedence(e, INFIX);
+    let prec = precedence(e, table(sp));
     let s = match e {
         Expr::Const(c) => sp.number(*c),
         Expr::Var(i) => sp.var(*i),
@@ -70,7 +84,7 @@ pub fn print_prec(e: &Expr, sp: &dyn Spelling) -> (String, Prec) {
 
 /// One item of a sum: its sign and its magnitude as printed.
 fn term(w: f64, e: &Expr, sp: &dyn Spelling) -> (bool, String) {
-    let negative = w < 0.0;
+    let negative = w.is_sign_negative();
     let body = if w.abs() == 1.0 {
         operand_str(e, sp, operand(Prec::Sum, true))
     } else {
@@ -85,8 +99,8 @@ fn term(w: f64, e: &Expr, sp: &dyn Spelling) -> (bool, String) {
 
 fn linear(terms: &[(f64, Expr)], bias: f64, sp: &dyn Spelling) -> String {
     let mut items: Vec<(bool, String)> = terms.iter().map(|(w, e)| term(*w, e, sp)).collect();
-    if bias != 0.0 || terms.is_empty() {
-        let b = (bias < 0.0, sp.number(bias.abs()));
+    if super::writes_bias(terms, bias, sp.zero_bias()) {
+        let b = (bias.is_sign_negative(), sp.number(bias.abs()));
         if sp.bias_first() {
             items.insert(0, b);
         } else {

@@ -17,6 +17,7 @@ use std::fmt::Write;
 const LATEX: PrecTable = PrecTable {
     quotient: Prec::Atom,
     scientific: Prec::Product,
+    zero_bias: false,
 };
 
 /// The spelling of each operator: `(plain, guarded)`, where `plain` is used when the

@@ -6,10 +6,12 @@
 //! names, number syntax) are tables keyed by [`Op`] inside each printer.
 //!
 //! - [`rust`]: a `no_std` module (f64 and f32 functions, `libm` only);
+//! - [`c`]: a header-only C99 policy (f64 and f32 functions, no libm), also valid C++;
 //! - [`latex`]: one equation per action dimension;
 //! - [`text`]: the terminal report (formulas plus paths, operation counts, metadata);
 //! - JSON is csp-runtime's own format (`csp_runtime::json`), not printed here.
 
+pub mod c;
 pub mod infix;
 pub mod latex;
 pub mod rust;
@@ -38,6 +40,8 @@ pub enum Format {
     Json,
     /// A `no_std` Rust module.
     Rust,
+    /// A header-only C99 policy.
+    C,
     /// LaTeX equations.
     Latex,
     /// The terminal report (also csp-runtime's text format).
@@ -45,11 +49,12 @@ pub enum Format {
 }
 
 impl Format {
-    /// The format a file name's extension implies: `.json`, `.rs`, `.tex`, `.txt`.
+    /// The format a file name's extension implies: `.json`, `.rs`, `.h`, `.tex`, `.txt`.
     pub fn from_extension(path: &std::path::Path) -> Option<Format> {
         match path.extension()?.to_str()? {
             "json" => Some(Format::Json),
             "rs" => Some(Format::Rust),
+            "h" => Some(Format::C),
             "tex" => Some(Format::Latex),
             "txt" => Some(Format::Text),
             _ => None,
@@ -61,20 +66,40 @@ impl Format {
         match self {
             Format::Json => "json",
             Format::Rust => "rs",
+            Format::C => "h",
             Format::Latex => "tex",
             Format::Text => "txt",
         }
     }
 }
 
-/// Prints `doc` in `format`; `latex_names` are the family's LaTeX spellings of the
+/// The options of the code printers.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct PrintOptions {
+    pub rust: rust::RustOptions,
+    pub c: c::COptions,
+}
+
+impl From<rust::RustOptions> for PrintOptions {
+    /// The Rust options, and the default C names.
+    fn from(rust: rust::RustOptions) -> Self {
+        Self {
+            rust,
+            c: c::COptions::default(),
+        }
+    }
+}
+
+/// Prints `doc` in `format` with `opts` (a [`PrintOptions`], or [`rust::RustOptions`] alone
+/// for the default C names); `latex_names` are the family's LaTeX spellings of the
 /// observations.
 pub fn render(
     doc: &Document<'_>,
     format: Format,
-    rust_opts: rust::RustOptions,
+    opts: impl Into<PrintOptions>,
     latex_names: &[String],
 ) -> String {
+    let opts = opts.into();
     match format {
         Format::Json => {
             let mut s = doc.policy.to_json();
@@ -83,7 +108,8 @@ pub fn render(
             }
             s
         }
-        Format::Rust => rust::print(doc, rust_opts),
+        Format::Rust => rust::print(doc, opts.rust),
+        Format::C => c::print(doc, &opts.c),
         Format::Latex => latex::print(doc, latex_names),
         Format::Text => text::print(doc),
     }
@@ -112,11 +138,35 @@ pub struct PrecTable {
     /// How a number written with an exponent binds: `Atom` for `1e-5`, `Product` for
     /// `10^{-5}` notation.
     pub scientific: Prec,
+    /// Whether a zero bias is written where csp-runtime's compiled program adds it (see
+    /// [`writes_bias`]), so that a sum has the program's sign of zero.
+    pub zero_bias: bool,
 }
 
 /// Whether `v` is printed with an exponent (`1.5e-7`): outside `[1e-4, 1e6)` in magnitude.
 pub fn is_scientific(v: f64) -> bool {
     v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs())
+}
+
+/// `v` exactly, in hexadecimal (C99's `%a` notation): `0x1.8p+1` for 3, `-0x1.47ae147ae147bp-7`
+/// for -0.01, `0x0p+0` for zero, `0x0.8p-1022` for a subnormal. Finite values only.
+pub fn hex_float(v: f64) -> String {
+    let bits = v.to_bits();
+    let sign = if v.is_sign_negative() { "-" } else { "" };
+    let exponent = ((bits >> 52) & 0x7ff) as i64;
+    let mantissa = bits & ((1u64 << 52) - 1);
+    if exponent == 0 && mantissa == 0 {
+        return format!("{sign}0x0p+0");
+    }
+    let (lead, e) = if exponent == 0 {
+        (0, -1022)
+    } else {
+        (1, exponent - 1023)
+    };
+    let digits = format!("{mantissa:013x}");
+    let digits = digits.trim_end_matches('0');
+    let point = if digits.is_empty() { "" } else { "." };
+    format!("{sign}0x{lead}{point}{digits}p{e:+}")
 }
 
 /// The shortest decimal that reads back as exactly `v`, with an exponent outside
@@ -145,10 +195,10 @@ pub fn precedence(e: &Expr, t: PrecTable) -> Prec {
         Expr::Var(_) | Expr::Call(..) => Prec::Atom,
         Expr::Linear { terms, bias } => match terms.as_slice() {
             [] => number(*bias),
-            [(w, inner)] if *bias == 0.0 => {
+            [(w, inner)] if !writes_bias(terms, *bias, t.zero_bias) => {
                 if *w == 1.0 {
                     precedence(inner, t)
-                } else if *w < 0.0 {
+                } else if w.is_sign_negative() {
                     Prec::Neg
                 } else {
                     Prec::Product
@@ -159,6 +209,18 @@ pub fn precedence(e: &Expr, t: PrecTable) -> Prec {
         Expr::Product(..) => Prec::Product,
         Expr::Quotient(..) => t.quotient,
     }
+}
+
+/// Whether the sum `bias + w_1 e_1 + ...` is printed with its bias: always where the bias is
+/// nonzero or alone. A zero one only where the target asks for it (`zero_bias`), and then as
+/// csp-runtime's compiled program adds it: in every sum but `0 + 1*e` of a non-constant `e`,
+/// which the program reads as `e` itself (constant sums it folds with the tree evaluator,
+/// which adds every bias).
+pub fn writes_bias(terms: &[(f64, Expr)], bias: f64, zero_bias: bool) -> bool {
+    if bias != 0.0 || terms.is_empty() {
+        return true;
+    }
+    zero_bias && !matches!(terms, [(w, e)] if *w == 1.0 && e.max_var().is_some())
 }
 
 /// `s` (printed with precedence `child`) in `open`/`close` brackets where it would otherwise
@@ -215,7 +277,41 @@ mod tests {
     const INFIX: PrecTable = PrecTable {
         quotient: Prec::Product,
         scientific: Prec::Atom,
+        zero_bias: false,
     };
+
+    #[test]
+    fn hex_floats_are_exact() {
+        assert_eq!(hex_float(3.0), "0x1.8p+1");
+        assert_eq!(hex_float(1.0), "0x1p+0");
+        assert_eq!(hex_float(-0.01), "-0x1.47ae147ae147bp-7");
+        assert_eq!(hex_float(0.0), "0x0p+0");
+        assert_eq!(hex_float(-0.0), "-0x0p+0");
+        assert_eq!(hex_float(f64::from_bits(1)), "0x0.0000000000001p-1022");
+        assert_eq!(hex_float(f64::MAX), "0x1.fffffffffffffp+1023");
+        assert_eq!(hex_float(f64::from(0.1f32)), "0x1.99999ap-4");
+    }
+
+    #[test]
+    fn a_zero_bias_is_written_where_the_program_adds_it() {
+        let x = || Expr::Var(0);
+        assert!(!writes_bias(&[(2.0, x())], 0.0, false));
+        assert!(writes_bias(&[(2.0, x())], 0.0, true));
+        assert!(!writes_bias(&[(1.0, x())], 0.0, true));
+        assert!(writes_bias(&[(1.0, Expr::Const(3.0))], 0.0, true));
+        assert!(writes_bias(&[(1.0, x()), (1.0, x())], -0.0, true));
+        assert!(writes_bias(&[], 0.0, false));
+        let scaled = Expr::Linear {
+            terms: vec![(2.0, x())],
+            bias: 0.0,
+        };
+        let c = PrecTable {
+            zero_bias: true,
+            ..INFIX
+        };
+        assert_eq!(precedence(&scaled, INFIX), Prec::Product);
+        assert_eq!(precedence(&scaled, c), Prec::Sum);
+    }
 
     #[test]
     fn shortest_numbers_read_back_exactly() {

@@ -352,8 +352,8 @@ fn functions(
 const WRAP_AT: usize = 80;
 
 /// `s` with a line break before each `+` or `-` between top-level terms (outside brackets),
-/// when it is longer than [`WRAP_AT`].
-fn wrap_sum(s: &str, indent: &str) -> String {
+/// when it is longer than [`WRAP_AT`] (the C printer's too: the same brackets and signs).
+pub(super) fn wrap_sum(s: &str, indent: &str) -> String {
     if s.len() <= WRAP_AT {
         return s.to_string();
     }
