@@ -24,7 +24,8 @@ use csp_train::agent::Agent;
 use csp_train::collect::{TaskBuffers, ZSource, collect};
 use csp_train::config::{PolicyKind, Setting, TrainConfig, family_defaults};
 use csp_train::noise::Noise;
-use csp_train::sac::{PhaseTimes, StepBatch, StepParams};
+use csp_train::phase_times::PhaseTimes;
+use csp_train::sac::{StepBatch, StepParams};
 use csp_train::schedule;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -111,7 +112,7 @@ fn bench_steps(
 /// matrix products exactly (`2 m k n` each; a backward pass through a layer is its input's
 /// and its weights' gradients, twice the forward), element-wise work as one operation per
 /// element and step (bias, activation, mask, Adam's ten or so per parameter), which is the
-/// part that is approximate. The phases are those of `sac::PhaseTimes`.
+/// part that is approximate. The phases are those of `phase_times::PhaseTimes`.
 #[derive(Default)]
 struct Flops {
     phases: Vec<(&'static str, f64)>,

@@ -19,15 +19,13 @@ use crate::noise::Noise;
 use crate::params::ParamStore;
 use crate::symbolic::network::SymbolicNet;
 use crate::symbolic::ops::clamp;
-use crate::symbolic::params::{PathParams, SymbolicParams};
+use crate::symbolic::params::{ActionParams, PathParams, SymbolicParams};
 use anyhow::{Result, bail};
 use candle_core::{DType, Tensor};
 use csp_runtime::SymbolicArch;
 use rand_chacha::ChaCha8Rng;
 
-/// Bounds of the policy's log standard deviation.
-pub const LOG_STD_MIN: f64 = -20.0;
-pub const LOG_STD_MAX: f64 = 2.0;
+use crate::host::{LOG_STD_MAX, LOG_STD_MIN};
 
 /// How the symbolic network's paths are masked in one forward pass.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -284,14 +282,14 @@ impl Actor {
 }
 
 /// Per-action-dimension weights, biases and probabilities of the first task of `pp`.
-pub fn action_params(pp: &PathParams) -> Result<Vec<crate::model::ActionParams>> {
+pub fn action_params(pp: &PathParams) -> Result<Vec<ActionParams>> {
     let w = pp.weights.get(0)?.to_dtype(DType::F32)?.to_vec2::<f32>()?;
     let b = pp.biases.get(0)?.to_dtype(DType::F32)?.to_vec2::<f32>()?;
     let p = pp.probs.get(0)?.to_dtype(DType::F32)?.to_vec2::<f32>()?;
     Ok(w.into_iter()
         .zip(b)
         .zip(p)
-        .map(|((weights, biases), probs)| crate::model::ActionParams {
+        .map(|((weights, biases), probs)| ActionParams {
             weights,
             biases,
             probs,

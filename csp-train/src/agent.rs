@@ -13,6 +13,7 @@ use crate::host::HostActor;
 use crate::optim::Adam;
 use crate::params::ParamStore;
 use crate::task_space::TaskSpace;
+use crate::transition::Transition;
 use anyhow::{Result, bail};
 use candle_core::{Device, Tensor};
 use csp_envs::{EnvSpec, Task, TaskSet};
@@ -110,6 +111,19 @@ impl PolicyModel {
         self.oracle.as_ref().map(|s| s.z(task)).transpose()
     }
 
+    /// The encoder's input rows for `context` (empty without an encoder).
+    pub fn transition_rows(&self, context: &[Transition]) -> Vec<f32> {
+        let Some(enc) = &self.encoder else {
+            return Vec::new();
+        };
+        let layout = enc.layout();
+        let mut rows = Vec::with_capacity(context.len() * layout.width());
+        for t in context {
+            layout.push_row(&t.obs, &t.action, t.reward, &t.next_obs, &mut rows);
+        }
+        rows
+    }
+
     /// Posterior `(mean, var)` of z given context rows (`rows x layout.width()` values).
     pub fn posterior(&self, rows: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
         let Some(enc) = &self.encoder else {
@@ -148,7 +162,7 @@ pub struct Agent {
     pub opt_actor: Adam,
     pub reg: RegWeights,
     /// Per-phase timing of the gradient steps, when set (the speed benchmark).
-    pub timer: Option<crate::sac::PhaseTimes>,
+    pub timer: Option<crate::phase_times::PhaseTimes>,
 }
 
 impl Agent {

@@ -19,6 +19,7 @@ use crate::digest::file_sha256;
 use crate::evaluate::prior_context;
 use crate::fsutil::write_atomic;
 use crate::model::CspModel;
+use crate::transition::{Transition, check_transitions};
 use anyhow::{Context, Result, bail};
 use csp_envs::Task;
 use rand::SeedableRng;
@@ -30,17 +31,6 @@ use std::path::{Component, Path, PathBuf};
 pub const CONTEXT_FORMAT: &str = "csp-context";
 /// The version this build writes and reads.
 pub const CONTEXT_VERSION: u32 = 1;
-
-/// One transition of a context.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Transition {
-    pub obs: Vec<f32>,
-    pub action: Vec<f32>,
-    pub reward: f32,
-    pub next_obs: Vec<f32>,
-    pub terminated: bool,
-}
 
 /// A context file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -69,36 +59,6 @@ pub struct ContextFile {
     /// z itself; wins over the transitions when present.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub z: Option<Vec<f32>>,
-}
-
-/// Checks sizes and finiteness of `transitions`; errors name `where_[i].field`.
-pub fn check_transitions(
-    transitions: &[Transition],
-    obs_dim: usize,
-    action_dim: usize,
-    where_: &str,
-) -> Result<()> {
-    for (i, t) in transitions.iter().enumerate() {
-        for (name, v, want) in [
-            ("obs", &t.obs, obs_dim),
-            ("action", &t.action, action_dim),
-            ("next_obs", &t.next_obs, obs_dim),
-        ] {
-            if v.len() != want {
-                bail!(
-                    "{where_}[{i}].{name}: expected {want} values, got {}",
-                    v.len()
-                );
-            }
-            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                bail!("{where_}[{i}].{name}[{k}]: not a finite number ({})", v[k]);
-            }
-        }
-        if !t.reward.is_finite() {
-            bail!("{where_}[{i}].reward: not a finite number ({})", t.reward);
-        }
-    }
-    Ok(())
 }
 
 impl ContextFile {

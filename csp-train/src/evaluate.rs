@@ -12,8 +12,8 @@
 
 use crate::agent::PolicyModel;
 use crate::collect::{prior_z, rollout};
-use crate::context::Transition;
 use crate::host::ActMode;
+use crate::transition::Transition;
 use anyhow::{Result, bail};
 use csp_envs::{Task, TaskFamily};
 use rand::RngCore;
@@ -76,19 +76,6 @@ pub fn prior_context(
     Ok((context, returns))
 }
 
-/// Rows of context for the encoder from transitions.
-pub fn transition_rows(model: &PolicyModel, context: &[Transition]) -> Result<Vec<f32>> {
-    let Some(enc) = &model.encoder else {
-        return Ok(Vec::new());
-    };
-    let layout = enc.layout();
-    let mut rows = Vec::with_capacity(context.len() * layout.width());
-    for t in context {
-        layout.push_row(&t.obs, &t.action, t.reward, &t.next_obs, &mut rows);
-    }
-    Ok(rows)
-}
-
 /// The z the protocol gives `task` (`env` set to it): the posterior mean after `n_prior` prior
 /// trajectories, whose returns come with it; the task's own point with the oracle context;
 /// `None` in single-task mode.
@@ -109,7 +96,7 @@ pub fn protocol_z(
     if context.is_empty() {
         bail!("evaluation needs at least one prior trajectory (eval_prior_trajectories = 0)");
     }
-    let (mean, _) = model.posterior(&transition_rows(model, &context)?)?;
+    let (mean, _) = model.posterior(&model.transition_rows(&context))?;
     Ok((Some(mean), prior_returns))
 }
 

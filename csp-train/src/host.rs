@@ -7,14 +7,19 @@
 //! (the runtime's own reference evaluator, so the evaluated policy *is* the formula's
 //! semantics), the standard-deviation network and PEARL's actor as small dense loops.
 
-use crate::model::ActionParams;
 use crate::nn::Mlp;
+use crate::symbolic::params::ActionParams;
 use anyhow::Result;
 use csp_runtime::SymbolicArch;
 use csp_runtime::arch::is_selected;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
+
+/// Bounds of the policy's log standard deviation, shared by the candle actors and their host
+/// copies.
+pub const LOG_STD_MIN: f64 = -20.0;
+pub const LOG_STD_MAX: f64 = 2.0;
 
 /// One dense layer on the host, `w` row-major `[in][out]`.
 #[derive(Clone, Debug)]
@@ -170,9 +175,7 @@ impl RolloutPolicy {
                         input.extend_from_slice(z);
                         let log_std = std.forward(&input);
                         for ((o, m), ls) in out.iter_mut().zip(&mean).zip(log_std) {
-                            let s = (ls as f64)
-                                .clamp(crate::actor::LOG_STD_MIN, crate::actor::LOG_STD_MAX)
-                                .exp();
+                            let s = (ls as f64).clamp(LOG_STD_MIN, LOG_STD_MAX).exp();
                             let e: f64 = rng.sample(StandardNormal);
                             *o = (m + s * e).tanh();
                         }
@@ -189,7 +192,7 @@ impl RolloutPolicy {
                         ActMode::Deterministic => m.tanh(),
                         ActMode::Explore => {
                             let s = (y[action_dim + k] as f64)
-                                .clamp(crate::actor::LOG_STD_MIN, crate::actor::LOG_STD_MAX)
+                                .clamp(LOG_STD_MIN, LOG_STD_MAX)
                                 .exp();
                             let e: f64 = rng.sample(StandardNormal);
                             (m + s * e).tanh()

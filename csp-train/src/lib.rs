@@ -13,10 +13,12 @@
 //! * [`encoder`], [`symbolic`], [`actor`], [`critic`]: the networks; [`nn`] and [`params`]
 //!   their building blocks; [`fused`] the critics' fused element-wise steps; [`optim`] Adam;
 //!   [`noise`] seeded random tensors.
-//! * [`sac`]: one gradient step on a meta-batch; [`schedule`]: temperature and L0 target.
+//! * [`sac`]: one gradient step on a meta-batch ([`phase_times`] times its phases);
+//!   [`schedule`]: temperature and L0 target.
 //! * [`trainer`]: the loop (Algorithm 1 with PEARL's data schedule), with [`metrics`],
 //!   [`plots`] and [`checkpoint`]s; [`evaluate`]: the evaluation protocol.
-//! * [`model`] and [`context`]: what `csp-export` reads (`CspModel`, `ctx.json`).
+//! * [`model`] and [`context`]: what `csp-export` reads (`CspModel`, `ctx.json`);
+//!   [`transition`]: the transitions a context carries.
 //! * [`task_space`], [`diagnostics`] and [`ablation`]: whether the context matters (task
 //!   parameters as points, the probe and variance ratio of z, own against foreign z).
 //! * [`digest`]: SHA-256 of files and tensors (integrity of checkpoints, which model a context
@@ -46,6 +48,7 @@ pub mod nn;
 pub mod noise;
 pub mod optim;
 pub mod params;
+pub mod phase_times;
 pub mod plots;
 pub mod replay;
 pub mod sac;
@@ -54,6 +57,9 @@ pub mod symbolic;
 pub mod task_space;
 pub mod threads;
 pub mod trainer;
+pub mod transition;
 
-pub use context::{ContextFile, Transition, collect_context};
-pub use model::{ActionParams, CspModel};
+pub use context::{ContextFile, collect_context};
+pub use model::CspModel;
+pub use symbolic::params::ActionParams;
+pub use transition::Transition;

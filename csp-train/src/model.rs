@@ -8,8 +8,8 @@
 use crate::agent::PolicyModel;
 use crate::checkpoint::{ModelFile, read_model};
 use crate::config::{PolicyKind, Setting, TrainConfig, family_defaults};
-use crate::context::Transition;
 use crate::params::ParamStore;
+use crate::transition::Transition;
 use anyhow::{Result, bail};
 use candle_core::{DType, Device, Tensor};
 use csp_envs::{Task, TaskSet};
@@ -19,15 +19,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 
-/// The generated symbolic parameters of one action dimension, in `SymbolicArch`'s layout.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ActionParams {
-    pub weights: Vec<f32>,
-    pub biases: Vec<f32>,
-    /// Selection probability of every weight (`sigmoid(score)`; the free scores in
-    /// single-task mode).
-    pub probs: Vec<f32>,
-}
+use crate::symbolic::params::ActionParams;
 
 /// A policy loaded for inference (any actor); [`CspModel`] is the symbolic one.
 #[derive(Debug)]
@@ -178,8 +170,13 @@ impl CspModel {
         if context.is_empty() {
             bail!("posterior_mean: the context has no transitions");
         }
-        crate::context::check_transitions(context, self.obs_dim(), self.action_dim(), "context")?;
-        let rows = crate::evaluate::transition_rows(&self.inner.model, context)?;
+        crate::transition::check_transitions(
+            context,
+            self.obs_dim(),
+            self.action_dim(),
+            "context",
+        )?;
+        let rows = self.inner.model.transition_rows(context);
         Ok(self.inner.model.posterior(&rows)?.0)
     }
 

@@ -25,30 +25,8 @@ use crate::optim::{Adam, clip_grad_norm};
 use crate::schedule::Schedule;
 use anyhow::{Result, bail};
 use candle_core::{DType, Tensor};
-use std::time::Instant;
 
-/// Wall-clock seconds per phase of the step, accumulated over steps (the bench's profile).
-#[derive(Clone, Debug, Default)]
-pub struct PhaseTimes {
-    pub phases: Vec<(&'static str, f64)>,
-    last: Option<Instant>,
-}
-
-impl PhaseTimes {
-    fn start(&mut self) {
-        self.last = Some(Instant::now());
-    }
-
-    fn lap(&mut self, name: &'static str) {
-        let now = Instant::now();
-        let dt = self.last.map_or(0.0, |t| (now - t).as_secs_f64());
-        self.last = Some(now);
-        match self.phases.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, s)) => *s += dt,
-            None => self.phases.push((name, dt)),
-        }
-    }
-}
+use crate::phase_times::PhaseTimes;
 
 /// Records a phase when a timer is present.
 fn lap(t: &mut Option<PhaseTimes>, name: &'static str) {

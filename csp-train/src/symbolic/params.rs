@@ -22,6 +22,17 @@ pub const SCORE_INIT_BIAS: f64 = 3.0;
 /// (as the authors' code).
 const LOGIT_EPS: f64 = 1e-20;
 
+/// The generated symbolic parameters of one action dimension of one task, on the host, in
+/// `SymbolicArch`'s layout (what rollouts evaluate and `csp-export` prunes).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionParams {
+    pub weights: Vec<f32>,
+    pub biases: Vec<f32>,
+    /// Selection probability of every weight (`sigmoid(score)`; the free scores in
+    /// single-task mode).
+    pub probs: Vec<f32>,
+}
+
 /// The symbolic network's parameters for a batch of tasks, each `[T, action_dim, n]`.
 #[derive(Debug, Clone)]
 pub struct PathParams {
