@@ -13,9 +13,11 @@
 //!   Folding constant sub-expressions is the compiler's job ([`crate::Program`]).
 //!
 //! Terms keep their order and duplicates are not merged (`x0 + x0` stays two terms), so the
-//! canonical form never reorders floating-point additions a person wrote. Merging nested linear
-//! combinations does round differently than the nested form (`2*(0.1*x0)` becomes
-//! `0.2*x0`): that is the one place the canonical form changes results, by at most a rounding.
+//! non-constant terms of a sum are added in the order written. Constants are not: they are
+//! summed into the bias, and every evaluator adds the bias first ([`Expr::Linear`]), so
+//! `x0 + x1 + 1` is `(1 + x0) + x1` (0, not 1, at `x0 = 1e16, x1 = -1e16`). Merging nested
+//! linear combinations also rounds differently than the nested form (`2*(0.1*x0)` becomes
+//! `0.2*x0`).
 //!
 //! [`Expr::canonical`] maps any tree to the tree the text parser returns for the printed text
 //! of that tree, so for every tree `e`: `parse(print(e)) == e.canonical()`, and for a canonical

@@ -29,12 +29,101 @@
 //! the sign of a zero, from `1*e + 0 = e`); `tests/compiled.rs` checks this on random trees and
 //! inputs.
 
-use crate::error::PolicyError;
+use crate::error::{ErrorKind, PolicyError};
 use crate::expr::Expr;
 use crate::ops::{Op, Real};
 use crate::policy::Policy;
 use crate::program::{Instr, OutMap, Program, Reg, Src, Unary};
+use alloc::format;
+use alloc::string::String;
 use alloc::vec::Vec;
+use core::fmt::Write;
+
+/// Refuses a policy with a number that `T` cannot hold (a constant, weight or bias of a
+/// formula, or an action bound, beyond `T::MAX` once rounded): the program would compute with
+/// an infinity where the policy has a finite number (`sin(1e39*x0)` is NaN in `f32`), and
+/// diverge from the policy's value in `f64` instead of approximating it. The error names the
+/// number and its JSON path.
+fn check_range<T: Real>(policy: &Policy) -> Result<(), PolicyError> {
+    let error = |value: f64, path: String| {
+        let kind = ErrorKind::OutOfRange {
+            value,
+            float: T::NAME,
+        };
+        Err(PolicyError::new(kind, path))
+    };
+    for i in 0..policy.action_dim() {
+        for (end, v) in [
+            ("low", policy.meta.action_low[i]),
+            ("high", policy.meta.action_high[i]),
+        ] {
+            if !fits::<T>(v) {
+                return error(v, format!("action_bounds[{i}].{end}"));
+            }
+        }
+    }
+    for (i, e) in policy.actions.iter().enumerate() {
+        if let Some((value, mut args, at)) = out_of_range::<T>(e) {
+            let mut path = format!("actions[{i}]");
+            args.reverse();
+            for k in args {
+                let _ = write!(path, ".args[{k}]");
+            }
+            match at {
+                Place::Node => {}
+                Place::Weight(k) => {
+                    let _ = write!(path, ".weights[{k}]");
+                }
+                Place::Bias => path.push_str(".bias"),
+            }
+            return error(value, path);
+        }
+    }
+    Ok(())
+}
+
+/// Whether `T` holds `v` as a finite number.
+fn fits<T: Real>(v: f64) -> bool {
+    T::from_f64(v).is_finite()
+}
+
+/// Where in a node [`out_of_range`] found its number.
+enum Place {
+    /// The node is the constant.
+    Node,
+    Weight(usize),
+    Bias,
+}
+
+/// The first number of `e` that `T` does not hold, with the argument indices from it up to
+/// `e` (innermost first) and its place in its node. Recursive: the tree's depth is validated.
+fn out_of_range<T: Real>(e: &Expr) -> Option<(f64, Vec<usize>, Place)> {
+    let in_child = |k: usize, child: &Expr| {
+        out_of_range::<T>(child).map(|(v, mut args, at)| {
+            args.push(k);
+            (v, args, at)
+        })
+    };
+    match e {
+        Expr::Const(c) if !fits::<T>(*c) => Some((*c, Vec::new(), Place::Node)),
+        Expr::Const(_) => None,
+        Expr::Var(_) => None,
+        Expr::Linear { terms, bias } => {
+            if !fits::<T>(*bias) {
+                return Some((*bias, Vec::new(), Place::Bias));
+            }
+            terms.iter().enumerate().find_map(|(k, (w, t))| {
+                if fits::<T>(*w) {
+                    in_child(k, t)
+                } else {
+                    Some((*w, Vec::new(), Place::Weight(k)))
+                }
+            })
+        }
+        Expr::Call(_, args) => args.iter().enumerate().find_map(|(k, a)| in_child(k, a)),
+        Expr::Product(a, b) | Expr::Quotient(a, b) => in_child(0, a).or_else(|| in_child(1, b)),
+    }
+}
 
 /// A value while compiling: a known constant, an observation, or a node's result.
 #[derive(Clone, Copy, Debug)]
@@ -392,6 +481,7 @@ impl Policy {
     /// [`Policy::validate`]; see [`crate::compile`] for what the compiler does.
     pub fn compile<T: Real>(&self) -> Result<Program<T>, PolicyError> {
         self.validate()?;
+        check_range::<T>(self)?;
         let obs_dim = self.obs_dim();
         let mut low = Lowering::<T> { nodes: Vec::new() };
         for (i, e) in self.actions.iter().enumerate() {
@@ -434,10 +524,11 @@ impl Policy {
                 if low == -1.0 && high == 1.0 {
                     OutMap::Tanh
                 } else {
-                    let lo = T::from_f64(low);
+                    let (lo, hi) = (T::from_f64(low), T::from_f64(high));
                     OutMap::Scaled {
                         lo,
-                        range: T::from_f64(high) - lo,
+                        hi,
+                        range: hi - lo,
                     }
                 }
             })

@@ -69,6 +69,9 @@ pub enum ErrorKind {
     /// A number or constant that is not finite (`1e999`, or `1e300*1e300` once folded); `what`
     /// says which value.
     NotFinite { what: &'static str },
+    /// A finite constant (a number, weight, bias or action bound) that the evaluation type
+    /// `float` cannot hold: it would round to infinity there (`1e39` in `f32`).
+    OutOfRange { value: f64, float: &'static str },
     /// Nesting deeper than `limit` ([`crate::limits::MAX_DEPTH`]).
     TooDeep { limit: usize },
     /// An input longer than `limit` bytes.
@@ -165,6 +168,9 @@ impl fmt::Display for ErrorKind {
                  like 12, 0.5, 1.5e-3)"
             ),
             ErrorKind::NotFinite { what } => write!(f, "{what} is not a finite number"),
+            ErrorKind::OutOfRange { value, float } => {
+                write!(f, "the constant {value:e} is outside the range of {float}")
+            }
             ErrorKind::TooDeep { limit } => write!(f, "nested deeper than the limit of {limit}"),
             ErrorKind::TooLong { len, limit } => {
                 write!(

@@ -21,7 +21,9 @@ pub enum Expr {
     Const(f64),
     /// Observation value `x{index}`.
     Var(usize),
-    /// `sum_k w_k * e_k + bias`.
+    /// `sum_k w_k * e_k + bias`, evaluated as `((bias + w_0*e_0) + w_1*e_1) + ...`: the bias
+    /// first, then the terms in order (every evaluator and csp-export's Rust add in this order,
+    /// so that they agree bit for bit).
     Linear { terms: Vec<(f64, Expr)>, bias: f64 },
     /// A regularized operator applied to exactly `op.arity()` arguments.
     Call(Op, Vec<Expr>),

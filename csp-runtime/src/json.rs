@@ -52,7 +52,8 @@
 use crate::error::{Counted, ErrorKind, PolicyError};
 use crate::expr::Expr;
 use crate::limits::{
-    MAX_ACTIONS, MAX_DEPTH, MAX_JSON_LEN, MAX_JSON_STRING_LEN, MAX_NAME_LEN, MAX_NODES, MAX_OBS, MAX_TASK_PARAMS, MAX_Z,
+    MAX_ACTIONS, MAX_DEPTH, MAX_JSON_LEN, MAX_JSON_STRING_LEN, MAX_NAME_LEN, MAX_NODES, MAX_OBS,
+    MAX_TASK_PARAMS, MAX_Z,
 };
 use crate::ops::Op;
 use crate::policy::{FORMAT_VERSION, Metadata, Policy};

@@ -3,28 +3,32 @@
 //! Training (csp-train's candle twins of these functions), export (csp-export's interval
 //! arithmetic and printers) and deployment (this crate's evaluators) all use, or are tested
 //! against, the functions and constants in this module. The operators are the *regularized*
-//! ones of the CSP paper (appendix B.1): clamps keep every value finite for finite inputs, and
-//! the penalty terms below push training away from the region where a clamp binds.
+//! ones of the CSP paper (appendix B.1): clamps bound what `mul` and `exp` compute and keep
+//! `log` and `div` off their poles, and the penalty terms below push training away from the
+//! region where a clamp binds.
 //!
-//! | op | arity | forward | penalty |
-//! |---|---|---|---|
-//! | mul | 2 | clamp(a,-100,100) * clamp(b,-100,100) | sum of max(x-100,0) + max(-100-x,0) |
-//! | div | 2 | 0 if b < 0.01 else a/b | max(0.01 - b, 0) |
-//! | sin | 1 | sin(x) | 0 |
-//! | cos | 1 | cos(x) | 0 |
-//! | exp | 1 | exp(clamp(x,-10,4)) | max(x-4,0) + max(-10-x,0) |
-//! | log | 1 | ln(max(x,0.001)) | max(0.001-x,0) |
-//! | id  | 1 | x | 0 |
-//! | cond| 3 | sigmoid(a)*b + (1-sigmoid(a))*c | 0 |
+//! | op | arity | forward | penalty | finite arguments give | a NaN argument gives |
+//! |---|---|---|---|---|---|
+//! | mul | 2 | clamp(a,-100,100) * clamp(b,-100,100) | sum of max(x-100,0) + max(-100-x,0) | a value in [-1e4, 1e4] | NaN |
+//! | div | 2 | 0 if b < 0.01 else a/b | max(0.01 - b, 0) | a finite value unless a/b overflows: `\|a\| > 0.01 * MAX` can (`div(1e307, 0.01)` is inf in `f64`) | NaN, except a NaN `a` with `b < 0.01`: 0 (the guard does not read `a`) |
+//! | sin | 1 | sin(x) | 0 | a value in [-1, 1] | NaN |
+//! | cos | 1 | cos(x) | 0 | a value in [-1, 1] | NaN |
+//! | exp | 1 | exp(clamp(x,-10,4)) | max(x-4,0) + max(-10-x,0) | a value in [e^-10, e^4] | NaN |
+//! | log | 1 | ln(max(x,0.001)) | max(0.001-x,0) | a value in [ln 0.001, ln MAX] | NaN |
+//! | id  | 1 | x | 0 | x | NaN |
+//! | cond| 3 | sigmoid(a)*b + (1-sigmoid(a))*c | 0 | a finite value when `\|b\|, \|c\| <= MAX / 2` (at most `max(\|b\|, \|c\|)`, to rounding) | NaN |
 //!
-//! NaN semantics: every clamp here is written so that a NaN input stays NaN (`f64::clamp`
-//! would too, but `max`/`min` would silently replace it). A controller can therefore detect a
-//! NaN observation from a NaN action. `div` compares `b < 0.01`, which is false for NaN, so a NaN
-//! denominator gives NaN.
+//! (`MAX` is the evaluation type's largest finite value, `f64::MAX` or `f32::MAX`.) Clamps are
+//! written so that NaN stays NaN (`f64::clamp` would too, but `max`/`min` would silently
+//! replace it), and `div` compares `b < 0.01`, false for NaN, so a NaN denominator gives NaN.
+//! A NaN observation therefore gives a NaN action unless the formula reads it only through
+//! `div` numerators whose guard is binding. Infinite arguments: the clamps of `mul` and `exp`
+//! bound them (`mul(inf, 1)` is 100), `sin` and `cos` of an infinity are NaN, `cond` gives an
+//! infinite `b` or `c` itself (both weights are positive, see [`cond`]).
 //!
-//! Finiteness: for finite inputs `mul`, `exp`, `log`, `sin`, `cos`, `cond` are always finite;
-//! `div` is finite unless `|a| > 0.01 * f64::MAX` (or `f32::MAX` in f32). Linear combinations in
-//! the network can overflow only for inputs of that magnitude too.
+//! What lies outside this table can overflow for huge finite values: a linear combination, an
+//! exact product or quotient, the `div` of the table, and anything computed from an overflowed
+//! value (`sin(inf)` is NaN, so `tanh(sin(div(1e307, 0.01)))` is NaN).
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -55,6 +59,11 @@ pub trait Real:
 {
     const ZERO: Self;
     const ONE: Self;
+    const INFINITY: Self;
+    /// The largest finite value.
+    const MAX: Self;
+    /// The type's name (`"f32"`, `"f64"`), for errors.
+    const NAME: &'static str;
     fn from_f64(v: f64) -> Self;
     fn to_f64(self) -> f64;
     fn sin(self) -> Self;
@@ -63,6 +72,7 @@ pub trait Real:
     fn ln(self) -> Self;
     fn tanh(self) -> Self;
     fn is_finite(self) -> bool;
+    fn is_nan(self) -> bool;
     /// [`Real::exp`] of every lane of a batch block. The default goes lane by lane; `f32`
     /// overrides it (and the three below) with [`crate::kernels::lanes`], which compiles to
     /// SIMD and returns the same bits.
@@ -93,6 +103,9 @@ macro_rules! impl_real {
             $($lanes)*
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
+            const INFINITY: Self = <$t>::INFINITY;
+            const MAX: Self = <$t>::MAX;
+            const NAME: &'static str = stringify!($t);
             #[inline(always)]
             fn from_f64(v: f64) -> Self {
                 v as $t
@@ -124,6 +137,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
+            }
+            #[inline(always)]
+            fn is_nan(self) -> bool {
+                <$t>::is_nan(self)
             }
         }
     };
@@ -206,28 +223,44 @@ pub fn log<T: Real>(x: T) -> T {
     (if x < lo { lo } else { x }).ln()
 }
 
-/// The logistic function `1 / (1 + e^-x)`.
+/// The logistic function `1 / (1 + e^-x)`; `e^x` where `e^-x` overflows (`x` below about
+/// -709.78 in `f64`, -88.72 in `f32`), which is the same value to within rounding and, unlike
+/// `1 / inf`, not 0 until `e^x` itself underflows (below about -745.13 and -103.97).
 #[inline(always)]
 pub fn sigmoid<T: Real>(x: T) -> T {
-    sigmoid_from_exp((-x).exp())
+    sigmoid_from_exp(x, (-x).exp())
 }
 
-/// `1 / (1 + e)`: the [`sigmoid`] of `x` once `e = e^-x` is known.
+/// The [`sigmoid`] of `x` once `e = e^-x` is known.
 #[inline(always)]
-fn sigmoid_from_exp<T: Real>(e: T) -> T {
-    T::ONE / (T::ONE + e)
+fn sigmoid_from_exp<T: Real>(x: T, e: T) -> T {
+    if e == T::INFINITY {
+        // Cold: an input far in the tail.
+        x.exp()
+    } else {
+        T::ONE / (T::ONE + e)
+    }
 }
 
 /// The condition operator: a sigmoid blend `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
+///
+/// Both weights are positive for finite `a`, so an infinite `b` or `c` gives its infinity
+/// (and `b + c`, NaN, for opposite ones) even where a weight rounds to 0, where the product
+/// would be `0 * inf`; the same holds for `a = ±inf`, as the limit. NaN in any argument gives
+/// NaN.
 #[inline(always)]
 pub fn cond<T: Real>(a: T, b: T, c: T) -> T {
     blend(sigmoid(a), b, c)
 }
 
-/// `s * b + (1 - s) * c`: [`cond`] once its sigmoid is known.
+/// `s * b + (1 - s) * c`: [`cond`] once its sigmoid is known. The product form is NaN only
+/// when an argument is NaN or infinite (finite ones give at most `max(|b|, |c|)`, to
+/// rounding); then, unless `s` (so `a`) is NaN, the value is the sum `b + c` of the
+/// infinities, which is what both positive weights give.
 #[inline(always)]
 fn blend<T: Real>(s: T, b: T, c: T) -> T {
-    s * b + (T::ONE - s) * c
+    let v = s * b + (T::ONE - s) * c;
+    if v.is_nan() && !s.is_nan() { b + c } else { v }
 }
 
 /// [`exp`] of every lane of a batch block, with the same operations ([`Real::exp_lanes`]).
@@ -241,7 +274,17 @@ pub(crate) fn exp_lanes<T: Real, const N: usize>(x: [T; N]) -> [T; N] {
 #[inline(always)]
 pub(crate) fn cond_lanes<T: Real, const N: usize>(a: [T; N], b: [T; N], c: [T; N]) -> [T; N] {
     let e: [T; N] = T::exp_lanes(core::array::from_fn(|l| -a[l]));
-    core::array::from_fn(|l| blend(sigmoid_from_exp(e[l]), b[l], c[l]))
+    // Every lane as if `e^-a` were finite, which compiles to SIMD; then the rare lanes in the
+    // sigmoid's tail again, with the scalar operator (the same operations as `cond`).
+    let mut out = core::array::from_fn(|l| blend(T::ONE / (T::ONE + e[l]), b[l], c[l]));
+    if e.iter().fold(false, |any, &v| any | (v == T::INFINITY)) {
+        for (l, o) in out.iter_mut().enumerate() {
+            if e[l] == T::INFINITY {
+                *o = blend(a[l].exp(), b[l], c[l]);
+            }
+        }
+    }
+    out
 }
 
 /// One operator of the symbolic network.
@@ -362,6 +405,42 @@ mod tests {
         for op in Op::ALL {
             let args = [f64::NAN; 3];
             assert!(op.apply(&args).is_nan(), "{op} swallowed a NaN");
+        }
+    }
+
+    /// The columns "finite arguments give" and "a NaN argument gives" of the module's table.
+    #[test]
+    fn the_tables_finite_and_nan_columns_hold() {
+        let half = f64::MAX / 2.0;
+        let grid = [
+            0.0, -0.0, 1e-300, 0.005, 0.01, 1.0, -1.0, 1e10, -1e10, 1e300, -1e300, half, -half,
+        ];
+        for &a in &grid {
+            assert!((-1.0..=1.0).contains(&libm::sin(a)) && (-1.0..=1.0).contains(&libm::cos(a)));
+            let e = exp(a);
+            assert!(crate::kernels::exp(EXP_MIN) <= e && e <= crate::kernels::exp(EXP_MAX));
+            assert!(log(a).is_finite());
+            for &b in &grid {
+                assert!(mul(a, b).abs() <= 1e4, "mul({a}, {b})");
+                if a.abs() <= 0.01 * f64::MAX {
+                    assert!(div(a, b).is_finite(), "div({a}, {b})");
+                }
+                for &c in &grid {
+                    assert!(cond(a, b, c).is_finite(), "cond({a}, {b}, {c})");
+                }
+            }
+        }
+        // What the table excepts.
+        assert_eq!(div(1e307, 0.01), f64::INFINITY);
+        assert!(crate::Real::tanh(libm::sin(div(1e307, 0.01))).is_nan());
+        assert_eq!(div(f64::NAN, 0.0), 0.0);
+        assert!(div(1.0, f64::NAN).is_nan());
+        for op in Op::ALL {
+            for k in 0..op.arity() {
+                let mut args = [0.5; 3];
+                args[k] = f64::NAN;
+                assert!(op.apply(&args).is_nan(), "{op} with NaN argument {k}");
+            }
         }
     }
 

@@ -2,7 +2,8 @@
 //! metadata that says what it was made for.
 //!
 //! The action for dimension `i` is `low_i + (tanh(f_i(obs)) + 1) / 2 * (high_i - low_i)`, where
-//! `f_i` is `actions[i]`: exactly what the trained network's mean action is.
+//! `f_i` is `actions[i]`: exactly what the trained network's mean action is (clamped to the
+//! bounds against rounding, see [`output_transform`]).
 //!
 //! A controller's path through the crate:
 //!
@@ -137,7 +138,12 @@ impl Policy {
     }
 }
 
-/// Maps a pre-tanh value to the action interval: `low + (tanh(f) + 1) / 2 * (high - low)`.
+/// Maps a pre-tanh value to the action interval: `low + (tanh(f) + 1) / 2 * (high - low)`,
+/// computed as `lo + (t + 1) * 0.5 * (hi - lo)` in `T` with `lo`, `hi` the bounds in `T`, then
+/// clamped to `[lo, hi]`: rounding can carry the product past `hi` (`tanh(40)` is 1 and
+/// `-1e6 + 2 * 0.5 * (0.003 + 1e6)` is 0.0030000000260770321), and an action must never leave
+/// its bounds. NaN stays NaN. The bounds `[-1, 1]` are `tanh(f)` itself, which never leaves
+/// them.
 #[inline(always)]
 pub fn output_transform<T: Real>(f: T, low: f64, high: f64) -> T {
     let t = f.tanh();
@@ -145,7 +151,7 @@ pub fn output_transform<T: Real>(f: T, low: f64, high: f64) -> T {
         return t;
     }
     let (lo, hi) = (T::from_f64(low), T::from_f64(high));
-    lo + (t + T::ONE) * T::from_f64(0.5) * (hi - lo)
+    crate::ops::clamp(lo + (t + T::ONE) * T::from_f64(0.5) * (hi - lo), lo, hi)
 }
 
 impl core::fmt::Display for Policy {

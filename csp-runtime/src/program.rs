@@ -145,8 +145,8 @@ pub(crate) enum Instr<T> {
 pub(crate) enum OutMap<T> {
     /// Bounds `[-1, 1]`: the action is `tanh(f)`.
     Tanh,
-    /// `lo + (tanh(f) + 1) * 0.5 * range`.
-    Scaled { lo: T, range: T },
+    /// `lo + (tanh(f) + 1) * 0.5 * range`, clamped to `[lo, hi]` (`range = hi - lo`).
+    Scaled { lo: T, hi: T, range: T },
 }
 
 /// A compiled policy, evaluating in `T` (`f32` or `f64`). Made by [`crate::Policy::compile`].
@@ -438,7 +438,7 @@ impl<T: Real> Pack<T> for T {
         // `match` as there, the single-state program was 2-7 % slower on x86 (A/B runs).
         match map {
             OutMap::Tanh => self.tanh(),
-            OutMap::Scaled { lo, range } => map_tanh(self.tanh(), lo, range),
+            OutMap::Scaled { lo, hi, range } => map_tanh(self.tanh(), lo, hi, range),
         }
     }
 }
@@ -469,7 +469,7 @@ impl<T: Real> Pack<T> for [T; LANES] {
         let t = T::tanh_lanes(self);
         match map {
             OutMap::Tanh => t,
-            OutMap::Scaled { lo, range } => t.map(|t| map_tanh(t, lo, range)),
+            OutMap::Scaled { lo, hi, range } => t.map(|t| map_tanh(t, lo, hi, range)),
         }
     }
 }
@@ -566,10 +566,11 @@ fn linear<T: Real, P: Pack<T>>(terms: &[(T, Reg)], bias: T, regs: &Regs<'_, P>) 
     acc
 }
 
-/// `tanh(f)` mapped to the bounds `[lo, lo + range]`, as [`crate::policy::output_transform`].
+/// `tanh(f)` mapped to the bounds `[lo, hi]`, `range = hi - lo`, as
+/// [`crate::policy::output_transform`] (clamp included).
 #[inline(always)]
-fn map_tanh<T: Real>(t: T, lo: T, range: T) -> T {
-    lo + (t + T::ONE) * T::from_f64(0.5) * range
+fn map_tanh<T: Real>(t: T, lo: T, hi: T, range: T) -> T {
+    ops::clamp(lo + (t + T::ONE) * T::from_f64(0.5) * range, lo, hi)
 }
 
 /// `out[action] = transform(f)` with the action's bounds (`out_map` has one entry per action,

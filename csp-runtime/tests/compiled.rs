@@ -4,7 +4,7 @@
 mod common;
 
 use csp_runtime::ops::{self, Op};
-use csp_runtime::{EvalError, Expr, Metadata, Policy, Program, Real};
+use csp_runtime::{ErrorKind, EvalError, Expr, Metadata, Policy, Program, Real};
 use proptest::prelude::*;
 
 fn run<T: Real>(p: &Policy, prog: &mut Program<T>, obs: &[f64]) -> (Vec<f64>, Vec<f64>) {
@@ -52,20 +52,31 @@ proptest! {
     fn tape_equals_tree_evaluator((p, inputs) in policy_and_obs()) {
         prop_assume!(p.validate().is_ok());
         let mut p64 = p.compile::<f64>().unwrap();
-        let mut p32 = p.compile::<f32>().unwrap();
+        // Constants beyond f32's range are refused in f32 (and only they).
+        let mut p32 = match p.compile::<f32>() {
+            Ok(p32) => Some(p32),
+            Err(e) => {
+                prop_assert!(matches!(e.kind, ErrorKind::OutOfRange { .. }), "{e}");
+                None
+            }
+        };
         for obs in &inputs {
             let (tree, tape) = run(&p, &mut p64, obs);
             for (a, b) in tree.iter().zip(&tape) {
                 prop_assert!(common::same(*a, *b), "f64 tree {a} tape {b}\n{}", p.to_text());
             }
-            let (tree, tape) = run(&p, &mut p32, obs);
-            for (a, b) in tree.iter().zip(&tape) {
-                prop_assert!(common::same(*a, *b), "f32 tree {a} tape {b}\n{}", p.to_text());
+            if let Some(p32) = &mut p32 {
+                let (tree, tape) = run(&p, p32, obs);
+                for (a, b) in tree.iter().zip(&tape) {
+                    prop_assert!(common::same(*a, *b), "f32 tree {a} tape {b}\n{}", p.to_text());
+                }
             }
         }
         // Batch: the rows one after the other (in f32 through the SIMD lane kernels).
         prop_assert!(batch_equals_single(&p, &mut p64, &inputs), "f64 batch\n{}", p.to_text());
-        prop_assert!(batch_equals_single(&p, &mut p32, &inputs), "f32 batch\n{}", p.to_text());
+        if let Some(p32) = &mut p32 {
+            prop_assert!(batch_equals_single(&p, p32, &inputs), "f32 batch\n{}", p.to_text());
+        }
     }
 
     /// For finite arguments every regularized operator is finite (the clamps' purpose), up to

@@ -135,7 +135,10 @@ fn json_inputs_within_the_size_limit_stay_under_the_memory_ceiling() {
     );
     check_json("a long escaped string", &escaped, false);
     // Long strings, with an escape at the end or none.
-    for (what, tail) in [("a long string ending in an escape", "\\n"), ("a long string", "")] {
+    for (what, tail) in [
+        ("a long string ending in an escape", "\\n"),
+        ("a long string", ""),
+    ] {
         let long = format!(
             r#"{{"version": 1, "family": "{}{tail}", "observations": [], "actions": [0]}}"#,
             "a".repeat(MAX_JSON_LEN - 80)

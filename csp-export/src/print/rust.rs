@@ -216,7 +216,7 @@ pub fn print(doc: &Document<'_>, opts: RustOptions) -> String {
             Float::F32 => opts.f32,
         };
         if wanted {
-            helpers(&mut out, float, &ops);
+            helpers(&mut out, float, &ops, scaled_bounds(policy));
         }
     }
     if opts.f64 || opts.f32 {
@@ -309,8 +309,9 @@ fn functions(
             if lo == -1.0 && hi == 1.0 {
                 tanh
             } else {
+                // Clamped like csp-runtime's `output_transform`: rounding can pass `hi`.
                 let (lo, hi) = (float.literal(lo), float.literal(hi));
-                format!("{lo} + ({tanh} + 1.0) * 0.5 * ({hi} - {lo})")
+                format!("csp_clamp_{t}({lo} + ({tanh} + 1.0) * 0.5 * ({hi} - {lo}), {lo}, {hi})")
             }
         })
         .collect();
@@ -444,11 +445,15 @@ fn csp_log_{t}(x: {t}) -> {t} {{
                 ln = float.libm("log")
             ),
             Op::Cond => format!(
-                "/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
+                "/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`, with the sigmoid
+/// `e^a` where `e^-a` overflows, and `b + c` where the product form is NaN but `a` is not
+/// (an infinite `b` or `c`: both weights are positive).
 #[inline]
 fn csp_cond_{t}(a: {t}, b: {t}, c: {t}) -> {t} {{
-    let s = 1.0 / (1.0 + {exp}(-a));
-    s * b + (1.0 - s) * c
+    let e = {exp}(-a);
+    let s = if e == {t}::INFINITY {{ {exp}(a) }} else {{ 1.0 / (1.0 + e) }};
+    let v = s * b + (1.0 - s) * c;
+    if v.is_nan() && !s.is_nan() {{ b + c }} else {{ v }}
 }}",
                 exp = float.kernel("exp")
             ),

@@ -6,10 +6,11 @@
 //! - an error points inside the input (text: a line that exists and a column within it, or
 //!   just past its end) and prints;
 //! - whatever parses is valid, prints to a fixed point (`print(parse(s))` is canonical), goes
-//!   through the other format unchanged, compiles in `f32` and `f64`, and evaluates: the checked
-//!   evaluation gives the tree evaluator's actions bit for bit, or reports a non-finite action.
+//!   through the other format unchanged, compiles in `f64` and in `f32` (unless a number is
+//!   beyond `f32`'s range), and evaluates: the checked evaluation gives the tree evaluator's
+//!   actions bit for bit, or reports a non-finite action.
 
-use csp_runtime::{EvalError, ParseError, Policy, Real};
+use csp_runtime::{ErrorKind, EvalError, ParseError, Policy, Real};
 
 /// The contract of [`Policy::parse`] on `text`; `Err` says how it was broken.
 pub fn check_text(text: &str) -> Result<(), String> {
@@ -70,9 +71,14 @@ fn check_policy(p: &Policy) -> Result<(), String> {
 }
 
 fn evaluates<T: Real>(p: &Policy) -> Result<(), String> {
-    let mut program = p
-        .compile::<T>()
-        .map_err(|e| format!("valid but does not compile: {e}"))?;
+    let mut program = match p.compile::<T>() {
+        Ok(program) => program,
+        // `f32` cannot hold every finite `f64` constant.
+        Err(e) if matches!(e.kind, ErrorKind::OutOfRange { .. }) && T::NAME == "f32" => {
+            return Ok(());
+        }
+        Err(e) => return Err(format!("valid but does not compile: {e}")),
+    };
     let n = p.obs_dim();
     for state in [0.0, 1.0, -3.5] {
         let obs: Vec<T> = (0..n)

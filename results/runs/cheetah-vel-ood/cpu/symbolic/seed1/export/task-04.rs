@@ -163,18 +163,26 @@ pub fn pre_tanh_f32(obs: &[f32; 20]) -> [f32; 6] {
     ]
 }
 
-/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
+/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`, with the sigmoid
+/// `e^a` where `e^-a` overflows, and `b + c` where the product form is NaN but `a` is not
+/// (an infinite `b` or `c`: both weights are positive).
 #[inline]
 fn csp_cond_f64(a: f64, b: f64, c: f64) -> f64 {
-    let s = 1.0 / (1.0 + csp_kernels::exp(-a));
-    s * b + (1.0 - s) * c
+    let e = csp_kernels::exp(-a);
+    let s = if e == f64::INFINITY { csp_kernels::exp(a) } else { 1.0 / (1.0 + e) };
+    let v = s * b + (1.0 - s) * c;
+    if v.is_nan() && !s.is_nan() { b + c } else { v }
 }
 
-/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`.
+/// csp-runtime's `cond`: `sigmoid(a) * b + (1 - sigmoid(a)) * c`, with the sigmoid
+/// `e^a` where `e^-a` overflows, and `b + c` where the product form is NaN but `a` is not
+/// (an infinite `b` or `c`: both weights are positive).
 #[inline]
 fn csp_cond_f32(a: f32, b: f32, c: f32) -> f32 {
-    let s = 1.0 / (1.0 + csp_kernels::expf(-a));
-    s * b + (1.0 - s) * c
+    let e = csp_kernels::expf(-a);
+    let s = if e == f32::INFINITY { csp_kernels::expf(a) } else { 1.0 / (1.0 + e) };
+    let v = s * b + (1.0 - s) * c;
+    if v.is_nan() && !s.is_nan() { b + c } else { v }
 }
 
 #[allow(dead_code)]
