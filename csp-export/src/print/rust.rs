@@ -385,10 +385,16 @@ pub(super) fn wrap_sum(s: &str, indent: &str) -> String {
     out
 }
 
-fn helpers(out: &mut String, float: Float, ops: &BTreeSet<Op>) {
+/// Whether some action has bounds other than `[-1, 1]`: its transform is scaled, and clamped.
+fn scaled_bounds(policy: &csp_runtime::Policy) -> bool {
+    (0..policy.action_dim())
+        .any(|i| policy.meta.action_low[i] != -1.0 || policy.meta.action_high[i] != 1.0)
+}
+
+fn helpers(out: &mut String, float: Float, ops: &BTreeSet<Op>, scaled: bool) {
     let t = float.name();
     let l = |v: f64| float.literal(v);
-    let needs_clamp = ops.contains(&Op::Mul) || ops.contains(&Op::Exp);
+    let needs_clamp = ops.contains(&Op::Mul) || ops.contains(&Op::Exp) || scaled;
     if needs_clamp {
         let _ = write!(
             out,
