@@ -21,6 +21,8 @@
 //!   parameters as points, the probe and variance ratio of z, own against foreign z).
 //! * [`digest`]: SHA-256 of files and tensors (integrity of checkpoints, which model a context
 //!   belongs to).
+//! * [`sweep`]: the results matrix (families x actors x seeds) as numbered runs, run one by
+//!   one or as a Slurm job array.
 //! * [`allocator`]: the training binary's memory allocator (mimalloc, kept memory);
 //!   [`threads`]: the thread settings every binary applies first thing.
 
@@ -50,6 +52,7 @@ pub mod plots;
 pub mod replay;
 pub mod sac;
 pub mod schedule;
+pub mod sweep;
 pub mod symbolic;
 pub mod task_space;
 pub mod threads;

@@ -6,6 +6,7 @@ use csp_train::config::{ConfigOverrides, resolve};
 use csp_train::context::{ContextFile, collect_context};
 use csp_train::evaluate::evaluate_tasks;
 use csp_train::model::{CspModel, LoadedPolicy};
+use csp_train::sweep::{Matrix, MatrixArgs, SlurmOptions, Start};
 use csp_train::trainer::{Trainer, device};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
@@ -43,6 +44,118 @@ enum Command {
     CollectContext(CollectArgs),
     /// Prints the resolved configuration (TOML) without training.
     ShowConfig(ShowArgs),
+    /// The results matrix (families x actors x seeds) as numbered runs: list them, train one
+    /// (resuming it where its directory holds it), or write a Slurm job array of them.
+    Sweep(SweepArgs),
+}
+
+const SWEEP_ABOUT: &str = "\
+The results matrix (families x actors x seeds, one setting) as numbered runs, one definition
+for every way of running it. Run I trains into ROOT/<family>/<policy>/seed<S>, the layout
+csp-results reads; running it again resumes it from its newest checkpoint, and a finished run
+returns at once, so a stopped sweep is started again with the same command.
+
+  csp-train sweep list                                   # the 36 runs of the results table
+  csp-train sweep run --index 4                          # train run 4 (or resume it)
+  csp-train sweep slurm --out sweep/ && bash sweep/submit.sh    # the matrix on a Slurm cluster
+  csp-train sweep slurm --setting paper --out sweep-paper/ --time 3-00:00:00 --sbatch=--account=lab
+
+The matrix flags (--families, --policies, --seeds, --setting, --device, --root, --config) are
+the same for every sub-command; `--config FILE` applies configuration fields to every run
+(`iterations = 5`), as `csp-train --config` does for one.";
+
+#[derive(Args, Debug)]
+#[command(long_about = SWEEP_ABOUT)]
+struct SweepArgs {
+    #[command(subcommand)]
+    command: SweepCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum SweepCommand {
+    /// Prints the runs, one a line, tab-separated: index, family, policy, seed, run directory.
+    List(SweepListArgs),
+    /// Trains run INDEX of the matrix, or resumes it from its newest checkpoint when its
+    /// directory holds it (a finished run returns at once).
+    Run(SweepRunArgs),
+    /// Writes a Slurm job array of the matrix (sweep.sbatch, one array task per run, requeued
+    /// on preemption and then resumed), a results job (results.sbatch: csp-results over ROOT
+    /// once the array has ended) and submit.sh, which submits both.
+    #[command(long_about = SLURM_ABOUT)]
+    Slurm(SweepSlurmArgs),
+}
+
+const SLURM_ABOUT: &str = "\
+Writes a Slurm job array of the matrix into --out:
+
+  sweep.sbatch    one array task per run (--array=0-N): `csp-train sweep run --index
+                  $SLURM_ARRAY_TASK_ID` with this matrix; --requeue, so a preempted or
+                  `scontrol requeue`d task runs again and resumes its run from the newest
+                  checkpoint; log OUT/logs/run-<index>.log (appended across restarts);
+                  --cpus-per-task and the thread variables (RAYON_NUM_THREADS etc.) from --cpus;
+                  with the paper setting --gres=gpu:1 and --device cuda
+  results.sbatch  csp-results ROOT --out RESULTS, the table of every finished run
+  submit.sh       sbatch sweep.sbatch, then results.sbatch with --dependency=afterany:<array>;
+                  prints both job ids and writes them to OUT/jobs
+
+The scripts call the binaries by absolute path (this csp-train's directory, or --bin-dir: build
+both with `cargo build --release --features mujoco --bin csp-train --bin csp-results`), and ROOT,
+RESULTS and the --config file (copied into OUT) by absolute path: the cluster's nodes must
+share the filesystem they are on.";
+
+#[derive(Args, Debug)]
+struct SweepListArgs {
+    #[command(flatten)]
+    matrix: MatrixArgs,
+}
+
+#[derive(Args, Debug)]
+struct SweepRunArgs {
+    /// Which run (`sweep list` numbers them, from 0).
+    #[arg(long)]
+    index: usize,
+    #[command(flatten)]
+    matrix: MatrixArgs,
+    /// No progress bar or per-iteration lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct SweepSlurmArgs {
+    #[command(flatten)]
+    matrix: MatrixArgs,
+    /// Directory of the scripts and logs/ (created).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// CPUs per run: --cpus-per-task, RAYON_NUM_THREADS, OMP_NUM_THREADS etc.
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    cpus: usize,
+    /// Most runs at once (--array=0-N%K).
+    #[arg(long, value_name = "K")]
+    max_parallel: Option<usize>,
+    /// Slurm partition of both jobs.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Time limit of each job (Slurm's format, e.g. 2-00:00:00).
+    #[arg(long)]
+    time: Option<String>,
+    /// Memory of each job (e.g. 8G).
+    #[arg(long)]
+    mem: Option<String>,
+    /// One more #SBATCH option for both jobs, repeatable: --sbatch=--account=lab.
+    #[arg(long = "sbatch", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch: Vec<String>,
+    /// Directory holding the csp-train and csp-results binaries the jobs run
+    /// [default: this csp-train's directory].
+    #[arg(long, value_name = "DIR")]
+    bin_dir: Option<PathBuf>,
+    /// Output directory of csp-results [default: OUT/results].
+    #[arg(long, value_name = "DIR")]
+    results_out: Option<PathBuf>,
+    /// More csp-results arguments, split at spaces: --results-args='--runs-per-task 1'.
+    #[arg(long, value_name = "ARGS", allow_hyphen_values = true)]
+    results_args: Option<String>,
 }
 
 #[derive(Args, Debug)]
@@ -155,6 +268,7 @@ fn main() {
         Some(Command::Evaluate(a)) => evaluate(a),
         Some(Command::CollectContext(a)) => collect(a),
         Some(Command::ShowConfig(a)) => show(a),
+        Some(Command::Sweep(a)) => sweep(a),
     };
     if let Err(e) = result {
         eprintln!("csp-train: error: {e:#}");
@@ -335,5 +449,145 @@ fn collect(a: CollectArgs) -> Result<()> {
 fn show(a: ShowArgs) -> Result<()> {
     let cfg = resolve(&a.fields, a.config.as_deref())?;
     print!("{}", cfg.to_toml()?);
+    Ok(())
+}
+
+fn sweep(a: SweepArgs) -> Result<()> {
+    match a.command {
+        SweepCommand::List(a) => {
+            let m = Matrix::from_args(&a.matrix)?;
+            for r in m.runs() {
+                println!(
+                    "{}\t{}\t{}\t{}\t{}",
+                    r.index,
+                    r.family,
+                    csp_train::sweep::policy_name(r.policy),
+                    r.seed,
+                    r.dir.display()
+                );
+            }
+            Ok(())
+        }
+        SweepCommand::Run(a) => {
+            let m = Matrix::from_args(&a.matrix)?;
+            let r = m.run(a.index)?;
+            let (mut t, start) = csp_train::sweep::train_or_resume(&m, &r)?;
+            let what = format!(
+                "run {} ({} {} seed {})",
+                r.index,
+                r.family,
+                csp_train::sweep::policy_name(r.policy),
+                r.seed
+            );
+            match start {
+                Start::New => eprintln!("{what}: training into {}", r.dir.display()),
+                Start::Resumed(at) => eprintln!(
+                    "{what}: resuming {} at iteration {at} of {}",
+                    r.dir.display(),
+                    t.cfg.iterations
+                ),
+            }
+            run(&mut t, a.quiet)
+        }
+        SweepCommand::Slurm(a) => sweep_slurm(a),
+    }
+}
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::path::absolute(p).with_context(|| format!("making {} absolute", p.display()))
+}
+
+fn sweep_slurm(a: SweepSlurmArgs) -> Result<()> {
+    let m = Matrix::from_args(&a.matrix)?;
+    if a.cpus == 0 || a.max_parallel == Some(0) {
+        bail!("--cpus and --max-parallel must be at least 1");
+    }
+    // A family this build cannot train (MuJoCo without the feature) fails here, not on the
+    // cluster.
+    for f in &m.families {
+        csp_envs::family(f).with_context(|| format!("--families: {f}"))?;
+    }
+    let bin_dir = match &a.bin_dir {
+        Some(d) => absolute(d)?,
+        None => std::env::current_exe()
+            .context("finding this csp-train binary")?
+            .parent()
+            .context("this csp-train binary has no directory")?
+            .to_path_buf(),
+    };
+    let bins: Vec<PathBuf> = ["csp-train", "csp-results"]
+        .iter()
+        .map(|b| bin_dir.join(b))
+        .collect();
+    for b in &bins {
+        if !b.is_file() {
+            bail!(
+                "{} is missing: build both binaries (cargo build --release --features mujoco \
+                 --bin csp-train --bin csp-results) or name their directory with --bin-dir",
+                b.display()
+            );
+        }
+    }
+    let out = absolute(&a.out)?;
+    std::fs::create_dir_all(out.join("logs"))
+        .with_context(|| format!("creating {}", out.join("logs").display()))?;
+    // The jobs read a copy: editing the file later does not change a submitted sweep.
+    let config = match &m.config_file {
+        Some(src) => {
+            let ext = src.extension().and_then(|e| e.to_str()).unwrap_or("json");
+            let dst = out.join(format!("overrides.{ext}"));
+            if absolute(src)? != dst {
+                std::fs::copy(src, &dst)
+                    .with_context(|| format!("copying {} to {}", src.display(), dst.display()))?;
+            }
+            Some(dst)
+        }
+        None => None,
+    };
+    let o = SlurmOptions {
+        root: absolute(&m.root)?,
+        results_out: match &a.results_out {
+            Some(d) => absolute(d)?,
+            None => out.join("results"),
+        },
+        results_args: a
+            .results_args
+            .as_deref()
+            .unwrap_or("")
+            .split_whitespace()
+            .map(String::from)
+            .collect(),
+        csp_train: bins[0].clone(),
+        csp_results: bins[1].clone(),
+        config,
+        cpus: a.cpus,
+        max_parallel: a.max_parallel,
+        partition: a.partition,
+        time: a.time,
+        mem: a.mem,
+        extra: a.sbatch,
+        out: out.clone(),
+    };
+    let s = csp_train::sweep::slurm_scripts(&m, &o);
+    for (name, text) in [
+        ("sweep.sbatch", &s.sweep),
+        ("results.sbatch", &s.results),
+        ("submit.sh", &s.submit),
+    ] {
+        let path = out.join(name);
+        csp_train::fsutil::write_atomic(&path, text.as_bytes())?;
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755))
+            .with_context(|| format!("making {} executable", path.display()))?;
+    }
+    println!(
+        "{}: sweep.sbatch ({} runs into {}), results.sbatch (table in {}), submit.sh\n\
+         submit with: bash {}",
+        out.display(),
+        m.runs().len(),
+        o.root.display(),
+        o.results_out.display(),
+        out.join("submit.sh").display()
+    );
     Ok(())
 }

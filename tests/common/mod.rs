@@ -35,13 +35,7 @@ pub fn binary(name: &str) -> PathBuf {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
         cmd.current_dir(root())
-            .args([
-                "build",
-                "--quiet",
-                "--workspace",
-                "--bins",
-                "--tests",
-            ])
+            .args(["build", "--quiet", "--workspace", "--bins", "--tests"])
             .arg("--target-dir")
             .arg(target_dir);
         match profile.as_ref() {

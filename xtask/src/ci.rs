@@ -3,12 +3,15 @@
 //! One place lists the checks, so a developer runs locally what CI runs: formatting, clippy
 //! with warnings as errors, every crate's tests with the MuJoCo families compiled in, the
 //! documentation, the proofs that the runtime (and the generated bare-metal controller)
-//! build without `std`, and a run of the runtime on an emulated Cortex-M4F
-//! (`csp-runtime/m4f-bench`, whose actions must equal the host's bit for bit). Setup it needs
-//! is done here too: the MuJoCo library is fetched first (`cargo xtask mujoco`), the
-//! bare-metal target is added with rustup when it is missing, and QEMU is installed with
-//! apt-get when it is missing and the user is root; `--no-install` leaves both alone (the
-//! steps that need them are then skipped with a warning).
+//! build without `std`, a run of the runtime on an emulated Cortex-M4F
+//! (`csp-runtime/m4f-bench`, whose actions must equal the host's bit for bit), and a tiny
+//! sweep on a real one-node Slurm cluster (`tools/slurm/test_sweep.sh`: a job array, one run
+//! requeued mid-way that must resume to the uninterrupted run's checkpoint, the results job's
+//! table). Setup it needs is done here too: the MuJoCo library is fetched first (`cargo xtask
+//! mujoco`), the bare-metal target is added with rustup when it is missing, and QEMU, Slurm
+//! and munge are installed with apt-get when they are missing and the user is root;
+//! `--no-install` leaves them alone (the steps that need them are then skipped with a
+//! warning).
 
 use anyhow::{Context, Result, bail};
 use std::path::Path;
@@ -72,6 +75,8 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
     step("cargo test", || {
         cargo(root, &["test", "--workspace", "--features", FEATURES])
     })?;
+    let install = !opts.no_install;
+    step("sweep on Slurm", || slurm_sweep(root, install))?;
     step("cargo doc", || {
         cargo_env(
             root,
@@ -79,7 +84,6 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
             &[("RUSTDOCFLAGS", "-D warnings")],
         )
     })?;
-    let install = !opts.no_install;
     step("no_std builds", || no_std_builds(root, install))?;
     step("Cortex-M4F under QEMU", || cortex_m4f_run(root, install))?;
     println!(
@@ -150,6 +154,85 @@ fn cortex_m4f_run(root: &Path, install: bool) -> Result<()> {
     Ok(())
 }
 
+/// Runs `tools/slurm/test_sweep.sh` on the debug binaries `cargo test` built: a one-node
+/// Slurm cluster on this machine, a tiny sweep as a job array with one run requeued mid-way,
+/// the results job. Skipped, with a warning, where Slurm cannot be had or the user is not root
+/// (the test cluster's daemons run as root).
+fn slurm_sweep(root: &Path, install: bool) -> Result<()> {
+    if !is_root() {
+        println!("warning: not root: the Slurm sweep test is skipped (its daemons run as root)");
+        return Ok(());
+    }
+    if !ensure_slurm(install) {
+        println!(
+            "warning: Slurm and munge (slurm-wlm, munge) are not installed and could not be \
+             (apt-get): the Slurm sweep test is skipped"
+        );
+        return Ok(());
+    }
+    // The binaries of the suite's own selection: a no-op after `cargo test` above.
+    cargo(
+        root,
+        &[
+            "build",
+            "--workspace",
+            "--bins",
+            "--tests",
+            "--features",
+            FEATURES,
+        ],
+    )?;
+    let script = "tools/slurm/test_sweep.sh";
+    println!("$ bash {script} --bin-dir target/debug");
+    let status = Command::new("bash")
+        .args([script, "--bin-dir", "target/debug"])
+        .current_dir(root)
+        .status()
+        .context("could not start bash")?;
+    if !status.success() {
+        bail!("`{script}` exited with {status}");
+    }
+    Ok(())
+}
+
+/// True when every Slurm and munge program the sweep test starts runs, installing Debian's
+/// packages first if one is missing and `install` allows it.
+fn ensure_slurm(install: bool) -> bool {
+    // The clients (sbatch, scontrol, ...) print no version without a slurm.conf: the daemons
+    // are run, the clients looked up on PATH.
+    let runs = || {
+        ["munged", "mungekey", "slurmctld", "slurmd"]
+            .iter()
+            .all(|p| {
+                let flag = if p.starts_with("slurm") {
+                    "-V"
+                } else {
+                    "--version"
+                };
+                Command::new(p)
+                    .arg(flag)
+                    .output()
+                    .is_ok_and(|o| o.status.success())
+            })
+            && ["sbatch", "scontrol", "squeue", "sinfo", "scancel"]
+                .iter()
+                .all(|p| {
+                    Command::new("sh")
+                        .args(["-c", &format!("command -v {p}")])
+                        .output()
+                        .is_ok_and(|o| o.status.success())
+                })
+    };
+    runs() || install && apt_install(&["slurm-wlm", "munge"]) && runs()
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+}
+
 /// True when `qemu-system-arm` runs, installing Debian's package first if it is missing,
 /// `install` allows it and apt-get can be used (root).
 fn ensure_qemu(install: bool) -> bool {
@@ -159,17 +242,12 @@ fn ensure_qemu(install: bool) -> bool {
             .output()
             .is_ok_and(|o| o.status.success())
     };
-    if runs() {
-        return true;
-    }
-    if !install {
-        return false;
-    }
-    let root = Command::new("id")
-        .arg("-u")
-        .output()
-        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
-    if !root {
+    runs() || install && apt_install(&["qemu-system-arm"]) && runs()
+}
+
+/// Installs Debian packages with apt-get (as root only; false otherwise or on failure).
+fn apt_install(packages: &[&str]) -> bool {
+    if !is_root() {
         return false;
     }
     let apt = |args: &[&str]| {
@@ -180,15 +258,10 @@ fn ensure_qemu(install: bool) -> bool {
             .status()
             .is_ok_and(|s| s.success())
     };
-    let install = [
-        "install",
-        "-y",
-        "-q",
-        "--no-install-recommends",
-        "qemu-system-arm",
-    ];
+    let mut install = vec!["install", "-y", "-q", "--no-install-recommends"];
+    install.extend(packages);
     // The package lists of a fresh machine may be missing or stale: update once on failure.
-    (apt(&install) || (apt(&["update", "-q"]) && apt(&install))) && runs()
+    apt(&install) || (apt(&["update", "-q"]) && apt(&install))
 }
 
 /// True when `target` is installed, adding it with rustup if needed and `install` allows it.

@@ -20,11 +20,16 @@ Commands:
                          cargo fmt --check, clippy -D warnings, every crate's tests with all
                          six families compiled in, rustdoc -D warnings, the no_std builds
                          of the runtime and the bare-metal controller (host and
-                         thumbv7em-none-eabihf), and csp-runtime on QEMU's Cortex-M4F
-                         (csp-runtime/m4f-bench/run.sh; its actions must equal the host's;
-                         QEMU is installed with apt-get when missing and run as root).
+                         thumbv7em-none-eabihf), csp-runtime on QEMU's Cortex-M4F
+                         (csp-runtime/m4f-bench/run.sh; its actions must equal the host's),
+                         and a tiny sweep on a one-node Slurm cluster started on this machine
+                         (tools/slurm/test_sweep.sh: a job array, one run requeued mid-way
+                         that must resume to the uninterrupted run's checkpoint, the results
+                         job's table). QEMU, slurm-wlm and munge are installed with apt-get
+                         when missing and run as root; the Slurm test needs root.
                          --skip-lints leaves out fmt and clippy. --no-install adds no rustup
-                         target and installs no QEMU (the steps needing them are skipped).
+                         target and installs no packages (the steps needing them are
+                         skipped with a warning).
                          CSP_SKIP_LATEX_CHECK=1 skips the LaTeX parser checks (their
                          latex2mathml virtualenv and KaTeX npm install under target/).
   mujoco [--print-dir]   Fetch MuJoCo 3.17.0 (the C library that csp-envs' `mujoco` feature
