@@ -43,7 +43,7 @@ pub struct MatrixArgs {
     /// Compute device of every run [default: `cuda` for the paper setting, else `cpu`]
     #[arg(long)]
     pub device: Option<String>,
-    /// Directory of the run directories, ROOT/<family>/<policy>/seed<S>
+    /// Directory of the run directories, `ROOT/<family>/<policy>/seed<S>`
     /// [default: runs/matrix, or runs/matrix-paper for the paper setting]
     #[arg(long, value_name = "ROOT")]
     pub root: Option<PathBuf>,
