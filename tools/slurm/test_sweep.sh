@@ -9,7 +9,7 @@
 #
 # Needs slurm-wlm and munge (Debian: apt-get install slurm-wlm munge) and root (the daemons run
 # as root with SlurmUser=root). Checks:
-#   * every run of the sweep finishes (6 iterations) and the requeued one logged its resume
+#   * every run of the sweep finishes (10 iterations) and the requeued one logged its resume
 #     from a checkpoint;
 #   * the requeued run's final checkpoint (model, optimizer and replay tensors by their
 #     tensor_sha256, and its state.json but for wall time) equals a run of the same
@@ -74,7 +74,7 @@ wait_for() {
     t0=$(date +%s)
     until "$@"; do
         [ $(($(date +%s) - t0)) -lt "$limit" ] || fail "timed out after ${limit} s waiting for $what"
-        sleep 0.5
+        sleep 0.2
     done
 }
 
@@ -146,10 +146,10 @@ node_idle() { sinfo -h -N -o %t 2>/dev/null | grep -qx idle; }
 wait_for 60 "the node to be idle" node_idle
 echo "== cluster up: $host, $cpus CPUs, ports $ctld_port/$slurmd_port ($(($(date +%s) - started)) s)"
 
-# The tiny sweep: cart-pole, both actors, one seed; 6 iterations of 100 gradient steps (a few
-# seconds each), one CPU per run so both run at once.
+# The tiny sweep: cart-pole, both actors, one seed; 10 iterations of 100 gradient steps (under
+# a second each in the debug build), one CPU per run so both run at once.
 cat >"$T/tiny.toml" <<'EOF'
-iterations = 6
+iterations = 10
 initial_steps = 100
 prior_steps = 50
 posterior_steps = 50
@@ -195,11 +195,11 @@ echo "== sweep and results job ended ($(($(date +%s) - started)) s)"
 
 for r in symbolic mlp; do
     d="$T/runs/cartpole-fl-ood/$r/seed0"
-    [ "$(cat "$d/checkpoints/LATEST" 2>/dev/null)" = ckpt-000006 ] || fail "$d did not finish its 6 iterations"
+    [ "$(cat "$d/checkpoints/LATEST" 2>/dev/null)" = ckpt-000010 ] || fail "$d did not finish its 10 iterations"
 done
 log0="$T/sweep/logs/run-0.log"
 grep -q 'DUE TO JOB REQUEUE' "$log0" || fail "run 0 was not killed by the requeue ($log0)"
-grep -q 'resuming .* at iteration [1-5] of 6' "$log0" || fail "run 0 did not resume from a checkpoint ($log0)"
+grep -q 'resuming .* at iteration [1-9] of 10' "$log0" || fail "run 0 did not resume from a checkpoint ($log0)"
 grep -q 'start 1,' "$log0" || fail "run 0 did not start a second time ($log0)"
 echo "== run 0's log:"
 cat "$log0"
@@ -209,11 +209,11 @@ RAYON_NUM_THREADS=1 CANDLE_NUM_THREADS=1 "$bin_dir/csp-train" train --env cartpo
     --policy symbolic --seed 0 --config "$T/tiny.toml" --out "$T/straight" --quiet >/dev/null
 digest() { grep -aom1 '"tensor_sha256":"[0-9a-f]*"' "$1" || echo "no digest in $1"; }
 for f in model optim replay; do
-    a=$(digest "$victim/checkpoints/ckpt-000006/$f.safetensors")
-    b=$(digest "$T/straight/checkpoints/ckpt-000006/$f.safetensors")
+    a=$(digest "$victim/checkpoints/ckpt-000010/$f.safetensors")
+    b=$(digest "$T/straight/checkpoints/ckpt-000010/$f.safetensors")
     [ "$a" = "$b" ] || fail "$f.safetensors of the requeued run differs from the uninterrupted run's ($a against $b)"
 done
-state() { grep -v '"wall_s"' "$1/checkpoints/ckpt-000006/state.json"; }
+state() { grep -v '"wall_s"' "$1/checkpoints/ckpt-000010/state.json"; }
 diff <(state "$victim") <(state "$T/straight") >/dev/null ||
     fail "state.json of the requeued run differs from the uninterrupted run's"
 echo "== the requeued run's final checkpoint equals the uninterrupted run's"
