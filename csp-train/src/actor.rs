@@ -7,7 +7,7 @@
 //!   from Phi(z), Psi(z) (or free parameters in single-task mode); sigma comes from a separate
 //!   MLP `F(s, z)` with two hidden layers of 64 that is never exported (spec sections 2, 3, 5).
 //! * [`Actor::Mlp`]: PEARL's actor, an MLP `(s, z) -> 300 -> 300 -> 300 -> (mean, log sigma)`
-//!   (the baseline of issue 7), with PEARL's small penalties on the mean and log sigma.
+//!   (the baseline), with PEARL's small penalties on the mean and log sigma.
 //!
 //! Mask modes (spec section 3): training uses the binary-concrete relaxation with `samples`
 //! masks per task, `m = sigmoid((logit p + logistic noise) / tau)`; target actions and data

@@ -1,5 +1,5 @@
-//! `csp-results`: the results of CSP against PEARL's neural actor from run directories
-//! (issue 7). See `csp-results --help`; the design is in `src/results/mod.rs`.
+//! `csp-results`: the results of CSP against PEARL's neural actor from run directories.
+//! See `csp-results --help`; the design is in `src/results/mod.rs`.
 
 #[path = "../results/mod.rs"]
 mod results;

@@ -1,4 +1,4 @@
-//! `csp-results`: from run directories to the results of issue 7, CSP against PEARL's neural
+//! `csp-results`: from run directories to the results table, CSP against PEARL's neural
 //! actor on every family: the table, the learning curves and the policies the inference
 //! benchmark compiles in.
 //!

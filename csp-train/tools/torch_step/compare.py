@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Side-by-side speed of csp-train's gradient step and its PyTorch reference (issue 4), run by
+"""Side-by-side speed of csp-train's gradient step and its PyTorch reference, run by
 hand from the repository root:
 
     /tmp/torchvenv/bin/python csp-train/tools/torch_step/compare.py [--rounds 3] [--steps 10]

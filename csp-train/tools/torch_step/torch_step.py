@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""PyTorch reference of csp-train's gradient step at paper sizes (issue 4, speed), run by hand.
+"""PyTorch reference of csp-train's gradient step at paper sizes, run by hand.
 
     /tmp/torchvenv/bin/python csp-train/tools/torch_step/torch_step.py time --threads 1
     /tmp/torchvenv/bin/python csp-train/tools/torch_step/torch_step.py check
