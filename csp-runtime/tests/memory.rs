@@ -52,13 +52,22 @@ fn peak_of<T, E>(f: impl FnOnce() -> Result<T, E>) -> (usize, bool) {
     (PEAK.load(Ordering::Relaxed) - base, ok)
 }
 
-fn check_json(what: &str, json: &str, want_ok: bool) {
-    assert!(json.len() <= MAX_JSON_LEN, "{what}: {} bytes", json.len());
+/// Parses `input` with `parse`, prints its peak heap and time, and asserts the outcome and
+/// that the peak stays under the ceiling.
+fn check<E>(
+    format: &str,
+    max_len: usize,
+    parse: impl FnOnce() -> Result<Policy, E>,
+    what: &str,
+    input: &str,
+    want_ok: bool,
+) {
+    assert!(input.len() <= max_len, "{what}: {} bytes", input.len());
     let start = std::time::Instant::now();
-    let (peak, ok) = peak_of(|| Policy::from_json(json));
+    let (peak, ok) = peak_of(parse);
     eprintln!(
-        "json {what}: {} bytes, peak {:.2} MiB, ok {ok}, {:.1?}",
-        json.len(),
+        "{format} {what}: {} bytes, peak {:.2} MiB, ok {ok}, {:.1?}",
+        input.len(),
         peak as f64 / (1 << 20) as f64,
         start.elapsed()
     );
@@ -69,20 +78,25 @@ fn check_json(what: &str, json: &str, want_ok: bool) {
     );
 }
 
-fn check_text(what: &str, text: &str, want_ok: bool) {
-    assert!(text.len() <= MAX_TEXT_LEN, "{what}: {} bytes", text.len());
-    let start = std::time::Instant::now();
-    let (peak, ok) = peak_of(|| Policy::parse(text));
-    eprintln!(
-        "text {what}: {} bytes, peak {:.2} MiB, ok {ok}, {:.1?}",
-        text.len(),
-        peak as f64 / (1 << 20) as f64,
-        start.elapsed()
+fn check_json(what: &str, json: &str, want_ok: bool) {
+    check(
+        "json",
+        MAX_JSON_LEN,
+        || Policy::from_json(json),
+        what,
+        json,
+        want_ok,
     );
-    assert_eq!(ok, want_ok, "{what}");
-    assert!(
-        peak <= MAX_PARSE_MEMORY,
-        "{what}: {peak} bytes at once, over the ceiling of {MAX_PARSE_MEMORY}"
+}
+
+fn check_text(what: &str, text: &str, want_ok: bool) {
+    check(
+        "text",
+        MAX_TEXT_LEN,
+        || Policy::parse(text),
+        what,
+        text,
+        want_ok,
     );
 }
 

@@ -141,10 +141,15 @@ fn cortex_m4f_run(root: &Path, install: bool) -> Result<()> {
         );
         return Ok(());
     }
-    let script = "csp-runtime/m4f-bench/run.sh";
-    println!("$ bash {script}");
+    bash(root, "csp-runtime/m4f-bench/run.sh", &[])
+}
+
+/// Runs `bash script args...` in `root`, failing when it fails.
+fn bash(root: &Path, script: &str, args: &[&str]) -> Result<()> {
+    println!("$ bash {script} {}", args.join(" "));
     let status = Command::new("bash")
         .arg(script)
+        .args(args)
         .current_dir(root)
         .status()
         .context("could not start bash")?;
@@ -182,17 +187,11 @@ fn slurm_sweep(root: &Path, install: bool) -> Result<()> {
             FEATURES,
         ],
     )?;
-    let script = "tools/slurm/test_sweep.sh";
-    println!("$ bash {script} --bin-dir target/debug");
-    let status = Command::new("bash")
-        .args([script, "--bin-dir", "target/debug"])
-        .current_dir(root)
-        .status()
-        .context("could not start bash")?;
-    if !status.success() {
-        bail!("`{script}` exited with {status}");
-    }
-    Ok(())
+    bash(
+        root,
+        "tools/slurm/test_sweep.sh",
+        &["--bin-dir", "target/debug"],
+    )
 }
 
 /// True when every Slurm and munge program the sweep test starts runs, installing Debian's
