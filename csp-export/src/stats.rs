@@ -9,7 +9,7 @@
 //! ([`pearl_actor_flops`]), ignoring biases and activations, which favours PEARL.
 
 use crate::prune::describe_path;
-use csp_runtime::{Expr, Op, SymbolicArch};
+use csp_runtime::{Expr, SymbolicArch};
 use std::fmt::Write;
 
 /// What evaluating a formula costs.
@@ -53,40 +53,14 @@ fn count(e: &Expr, c: &mut OpCount) {
             c.arithmetic += terms.iter().filter(|(w, _)| w.abs() != 1.0).count();
             c.arithmetic += terms.len().saturating_sub(1) + usize::from(*bias != 0.0);
         }
-        Expr::Call(op, _) => c.add(match op {
-            Op::Mul => OpCount {
-                arithmetic: 1,
-                functions: 0,
-                comparisons: 4,
-            },
-            Op::Div => OpCount {
-                arithmetic: 1,
-                functions: 0,
-                comparisons: 1,
-            },
-            Op::Exp => OpCount {
-                arithmetic: 0,
-                functions: 1,
-                comparisons: 2,
-            },
-            Op::Log => OpCount {
-                arithmetic: 0,
-                functions: 1,
-                comparisons: 1,
-            },
-            Op::Sin | Op::Cos => OpCount {
-                arithmetic: 0,
-                functions: 1,
-                comparisons: 0,
-            },
-            Op::Id => OpCount::default(),
-            // sigmoid: neg, exp, add, div; blend: 2 mul, sub, add.
-            Op::Cond => OpCount {
-                arithmetic: 7,
-                functions: 1,
-                comparisons: 0,
-            },
-        }),
+        Expr::Call(op, _) => {
+            let cost = op.info().cost;
+            c.add(OpCount {
+                arithmetic: cost.arithmetic,
+                functions: cost.functions,
+                comparisons: cost.comparisons,
+            })
+        }
         Expr::Product(..) | Expr::Quotient(..) => c.arithmetic += 1,
     }
     for child in e.children() {
@@ -242,6 +216,7 @@ fn mean(v: &[usize]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use csp_runtime::Op;
 
     #[test]
     fn operations_are_counted_as_the_printed_formula_computes() {

@@ -301,6 +301,118 @@ pub enum Op {
     Cond,
 }
 
+/// How an operator relates to the plain math function of its name; what printers and
+/// statistics need to know of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Form {
+    /// Its argument itself (`id`): printers drop the call.
+    Identity,
+    /// Exactly the math function (`sin`, `cos`): a plain library call.
+    Plain,
+    /// The function with a clamp or guard (`mul`, `div`, `exp`, `log`) that a printed formula
+    /// must show wherever it can bind.
+    Regularized,
+    /// A formula of plain functions (`cond`: a sigmoid blend); printed as a call of its own.
+    Composite,
+}
+
+/// What one evaluation of an operator costs, as the printed formula computes it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OpCost {
+    /// `+ - * /`.
+    pub arithmetic: usize,
+    /// Calls of `sin cos exp log` (and `cond`'s `exp`).
+    pub functions: usize,
+    /// Comparisons of its clamps and guards.
+    pub comparisons: usize,
+}
+
+/// Everything known about one operator apart from its evaluation ([`Op::apply`]) and penalty
+/// ([`Op::penalty`]): one row of the operator table [`Op::info`].
+#[derive(Clone, Copy, Debug)]
+pub struct OpInfo {
+    /// The name in the text format, in architecture descriptions and in generated code's
+    /// helper names (`csp_mul_f64`, `csp_rt_mul_f64`).
+    pub name: &'static str,
+    /// Number of inputs.
+    pub arity: usize,
+    pub form: Form,
+    pub cost: OpCost,
+    /// LaTeX: (spelling where the operator equals the plain function on the domain, spelling
+    /// where its regularization can bind). Empty for the identity.
+    pub latex: (&'static str, &'static str),
+}
+
+const fn cost(arithmetic: usize, functions: usize, comparisons: usize) -> OpCost {
+    OpCost {
+        arithmetic,
+        functions,
+        comparisons,
+    }
+}
+
+/// The operator table, in [`Op::ALL`]'s order.
+const TABLE: [OpInfo; 8] = [
+    OpInfo {
+        name: "mul",
+        arity: 2,
+        form: Form::Regularized,
+        // the product; two clamps of two comparisons each
+        cost: cost(1, 0, 4),
+        latex: (r"\operatorname{mul}", r"\operatorname{mul}"),
+    },
+    OpInfo {
+        name: "div",
+        arity: 2,
+        form: Form::Regularized,
+        cost: cost(1, 0, 1),
+        latex: (r"\operatorname{div}", r"\operatorname{div}"),
+    },
+    OpInfo {
+        name: "sin",
+        arity: 1,
+        form: Form::Plain,
+        cost: cost(0, 1, 0),
+        latex: (r"\sin", r"\sin"),
+    },
+    OpInfo {
+        name: "cos",
+        arity: 1,
+        form: Form::Plain,
+        cost: cost(0, 1, 0),
+        latex: (r"\cos", r"\cos"),
+    },
+    OpInfo {
+        name: "exp",
+        arity: 1,
+        form: Form::Regularized,
+        cost: cost(0, 1, 2),
+        latex: (r"\exp", r"\operatorname{cexp}"),
+    },
+    OpInfo {
+        name: "log",
+        arity: 1,
+        form: Form::Regularized,
+        cost: cost(0, 1, 1),
+        latex: (r"\ln", r"\operatorname{clog}"),
+    },
+    OpInfo {
+        name: "id",
+        arity: 1,
+        form: Form::Identity,
+        cost: cost(0, 0, 0),
+        latex: ("", ""),
+    },
+    OpInfo {
+        name: "cond",
+        arity: 3,
+        form: Form::Composite,
+        // sigmoid: neg, exp, add, div; blend: 2 mul, sub, add
+        cost: cost(7, 1, 0),
+        latex: (r"\operatorname{cond}", r"\operatorname{cond}"),
+    },
+];
+
 impl Op {
     /// Every operator, in table order.
     pub const ALL: [Op; 8] = [
@@ -314,27 +426,25 @@ impl Op {
         Op::Cond,
     ];
 
+    /// The operator's row of the operator table.
+    pub const fn info(self) -> &'static OpInfo {
+        &TABLE[self as usize]
+    }
+
     /// Number of inputs the operator reads.
     pub const fn arity(self) -> usize {
-        match self {
-            Op::Mul | Op::Div => 2,
-            Op::Sin | Op::Cos | Op::Exp | Op::Log | Op::Id => 1,
-            Op::Cond => 3,
-        }
+        self.info().arity
     }
 
     /// The operator's name, as written in the text format and in architecture descriptions.
     pub const fn name(self) -> &'static str {
-        match self {
-            Op::Mul => "mul",
-            Op::Div => "div",
-            Op::Sin => "sin",
-            Op::Cos => "cos",
-            Op::Exp => "exp",
-            Op::Log => "log",
-            Op::Id => "id",
-            Op::Cond => "cond",
-        }
+        self.info().name
+    }
+
+    /// Whether the operator's clamp or guard is visible in a printed formula
+    /// ([`Form::Regularized`]).
+    pub fn is_regularized(self) -> bool {
+        self.info().form == Form::Regularized
     }
 
     /// The operator with this name, if any.
@@ -385,6 +495,14 @@ impl core::fmt::Display for Op {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_table_is_in_the_order_of_all() {
+        for (i, op) in Op::ALL.into_iter().enumerate() {
+            assert_eq!(op as usize, i);
+            assert_eq!(Op::from_name(op.name()), Some(op));
+        }
+    }
 
     #[test]
     fn clamps_bind_where_the_paper_says() {

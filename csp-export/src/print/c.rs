@@ -24,7 +24,7 @@
 
 use super::Document;
 use super::infix::{self, Spelling};
-use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
+use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, Form, LOG_MIN, MUL_CLAMP};
 use csp_runtime::{Expr, Op};
 use std::collections::BTreeSet;
 use std::fmt::Write;
@@ -254,12 +254,7 @@ impl Float {
 /// The C function applying `op` in `float` (`None`: the identity, its argument alone):
 /// `csp_rt_<op>_<f64|f32>`, defined in the header's operator block ([`operators`]).
 fn function(op: Op, float: Float) -> Option<String> {
-    match op {
-        Op::Id => None,
-        Op::Mul | Op::Div | Op::Sin | Op::Cos | Op::Exp | Op::Log | Op::Cond => {
-            Some(format!("csp_rt_{}_{}", op.name(), float.suffix()))
-        }
-    }
+    (op.info().form != Form::Identity).then(|| format!("csp_rt_{}_{}", op.name(), float.suffix()))
 }
 
 /// The spelling of one float type's formulas.
@@ -501,7 +496,7 @@ pub fn print(doc: &Document<'_>, opts: &COptions) -> String {
     let guarded: Vec<&str> = Op::ALL
         .into_iter()
         .filter(|op| {
-            super::is_guarded(*op) && policy.actions.iter().any(|e| super::text::uses(e, *op))
+            op.is_regularized() && policy.actions.iter().any(|e| super::text::uses(e, *op))
         })
         .map(|op| op.name())
         .collect();

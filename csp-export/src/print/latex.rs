@@ -10,6 +10,7 @@
 
 use super::{Document, Prec, PrecTable, operand, parenthesize, precedence};
 use crate::interval;
+use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
 use csp_runtime::{Expr, Op};
 use std::fmt::Write;
 
@@ -20,32 +21,34 @@ const LATEX: PrecTable = PrecTable {
     zero_bias: false,
 };
 
-/// The spelling of each operator: `(plain, guarded)`, where `plain` is used when the
-/// operator equals the unregularized function on the domain.
-fn spelling(op: Op) -> (&'static str, &'static str) {
-    match op {
-        Op::Mul => (r"\operatorname{mul}", r"\operatorname{mul}"),
-        Op::Div => (r"\operatorname{div}", r"\operatorname{div}"),
-        Op::Sin => (r"\sin", r"\sin"),
-        Op::Cos => (r"\cos", r"\cos"),
-        Op::Exp => (r"\exp", r"\operatorname{cexp}"),
-        Op::Log => (r"\ln", r"\operatorname{clog}"),
-        Op::Id => ("", ""),
-        Op::Cond => (r"\operatorname{cond}", r"\operatorname{cond}"),
-    }
-}
-
-/// What each guarded spelling means, for the legend.
-fn legend(op: Op) -> &'static str {
+/// What each guarded spelling (`op.info().latex.1`) means, for the legend, with the
+/// operators' constants.
+fn legend(op: Op) -> String {
+    let n = super::shortest;
+    let g = op.info().latex.1;
     match op {
         Op::Mul => {
-            r"\operatorname{mul}(a,b) = \operatorname{clip}(a,-100,100)\,\operatorname{clip}(b,-100,100)"
+            let clip = |v| {
+                format!(
+                    r"\operatorname{{clip}}({v},{},{})",
+                    n(-MUL_CLAMP),
+                    n(MUL_CLAMP)
+                )
+            };
+            format!(r"{g}(a,b) = {}\,{}", clip("a"), clip("b"))
         }
-        Op::Div => r"\operatorname{div}(a,b) = a/b if b \ge 0.01, else 0",
-        Op::Exp => r"\operatorname{cexp}(a) = \exp(\operatorname{clip}(a,-10,4))",
-        Op::Log => r"\operatorname{clog}(a) = \ln(\max(a,0.001))",
-        Op::Cond => r"\operatorname{cond}(a,b,c) = \sigma(a)\,b + (1-\sigma(a))\,c",
-        Op::Sin | Op::Cos | Op::Id => "",
+        Op::Div => format!(
+            r"{g}(a,b) = a/b if b \ge {}, else 0",
+            n(DIV_MIN_DENOMINATOR)
+        ),
+        Op::Exp => format!(
+            r"{g}(a) = \exp(\operatorname{{clip}}(a,{},{}))",
+            n(EXP_MIN),
+            n(EXP_MAX)
+        ),
+        Op::Log => format!(r"{g}(a) = \ln(\max(a,{}))", n(LOG_MIN)),
+        Op::Cond => format!(r"{g}(a,b,c) = \sigma(a)\,b + (1-\sigma(a))\,c"),
+        Op::Sin | Op::Cos | Op::Id => String::new(),
     }
 }
 
@@ -68,7 +71,7 @@ fn number(v: f64) -> String {
 impl Printer<'_> {
     /// Whether `op`'s guard may bind for these arguments on the domain.
     fn guarded(&self, op: Op, args: &[Expr]) -> bool {
-        if !super::is_guarded(op) {
+        if !op.is_regularized() {
             return false;
         }
         let fits = args
@@ -95,7 +98,7 @@ impl Printer<'_> {
             Expr::Const(c) => number(*c),
             Expr::Var(i) => self.names[*i].clone(),
             Expr::Call(op, args) => {
-                let (plain, guarded) = spelling(*op);
+                let (plain, guarded) = op.info().latex;
                 let name = if self.guarded(*op, args) {
                     guarded
                 } else {
@@ -261,6 +264,26 @@ fn collect_guarded(p: &Printer<'_>, e: &Expr, out: &mut Vec<Op>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_legend_states_the_operators_constants() {
+        assert_eq!(
+            legend(Op::Mul),
+            r"\operatorname{mul}(a,b) = \operatorname{clip}(a,-100,100)\,\operatorname{clip}(b,-100,100)"
+        );
+        assert_eq!(
+            legend(Op::Div),
+            r"\operatorname{div}(a,b) = a/b if b \ge 0.01, else 0"
+        );
+        assert_eq!(
+            legend(Op::Exp),
+            r"\operatorname{cexp}(a) = \exp(\operatorname{clip}(a,-10,4))"
+        );
+        assert_eq!(
+            legend(Op::Log),
+            r"\operatorname{clog}(a) = \ln(\max(a,0.001))"
+        );
+    }
     use crate::interval::Interval;
 
     fn cartpole_names() -> Vec<String> {

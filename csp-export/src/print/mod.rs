@@ -2,8 +2,9 @@
 //!
 //! Every printer matches exhaustively on [`Expr`] and decides parentheses with the one
 //! [`precedence`] table and the one [`parenthesize`] helper here, so the targets cannot
-//! disagree on how `a - (b + c)` or `w * (x * y)` is grouped. Per-target spellings (function
-//! names, number syntax) are tables keyed by [`Op`] inside each printer.
+//! disagree on how `a - (b + c)` or `w * (x * y)` is grouped. What each operator is (its name,
+//! whether it is regularized, its LaTeX spelling, its cost) is csp-runtime's operator table
+//! (`csp_runtime::Op::info`); the printers add only their syntax.
 //!
 //! - [`rust`]: a `no_std` module (f64 and f32 functions, `libm` only);
 //! - [`c`]: a header-only C99 policy (f64 and f32 functions, no libm), also valid C++;
@@ -18,7 +19,7 @@ pub mod rust;
 pub mod text;
 
 use crate::interval::Interval;
-use csp_runtime::{Expr, Op, Policy};
+use csp_runtime::{Expr, Policy};
 
 /// What a printer prints: the policy and the facts of its export.
 #[derive(Clone, Debug)]
@@ -247,11 +248,6 @@ pub fn operand(p: Prec, right: bool) -> Prec {
         Prec::Neg => Prec::Power,
         Prec::Power | Prec::Atom => Prec::Atom,
     }
-}
-
-/// Operators whose regularization (clamp or guard) is visible in a printed formula.
-pub fn is_guarded(op: Op) -> bool {
-    matches!(op, Op::Mul | Op::Div | Op::Exp | Op::Log)
 }
 
 /// Display names of the observation variables: the family's where given (and distinct),

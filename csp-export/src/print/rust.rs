@@ -14,7 +14,7 @@
 
 use super::Document;
 use super::infix::{self, Spelling};
-use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
+use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, Form, LOG_MIN, MUL_CLAMP};
 use csp_runtime::{Expr, Op};
 use std::collections::BTreeSet;
 use std::fmt::Write;
@@ -93,16 +93,12 @@ struct RustSpelling<'a> {
     names: &'a [String],
 }
 
-/// The helper function implementing a regularized operator (`None`: a `libm` call or the
-/// identity).
-fn helper(op: Op) -> Option<&'static str> {
-    match op {
-        Op::Mul => Some("csp_mul"),
-        Op::Div => Some("csp_div"),
-        Op::Exp => Some("csp_exp"),
-        Op::Log => Some("csp_log"),
-        Op::Cond => Some("csp_cond"),
-        Op::Sin | Op::Cos | Op::Id => None,
+/// The helper function implementing a regularized or composite operator, `csp_<name>` (`None`:
+/// a `libm` call or the identity).
+fn helper(op: Op) -> Option<String> {
+    match op.info().form {
+        Form::Regularized | Form::Composite => Some(format!("csp_{}", op.name())),
+        Form::Plain | Form::Identity => None,
     }
 }
 
@@ -261,7 +257,7 @@ fn formula_doc(doc: &Document<'_>, ops: &BTreeSet<Op>) -> Vec<String> {
     lines.push("```".to_string());
     let guarded: Vec<&str> = ops
         .iter()
-        .filter(|op| super::is_guarded(**op))
+        .filter(|op| op.is_regularized())
         .map(|op| op.name())
         .collect();
     if !guarded.is_empty() {

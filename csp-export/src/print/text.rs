@@ -76,7 +76,7 @@ pub fn print(doc: &Document<'_>) -> String {
     lines.extend(formula_lines(doc));
     let guarded: Vec<&str> = Op::ALL
         .into_iter()
-        .filter(|op| super::is_guarded(*op) && doc.policy.actions.iter().any(|e| uses(e, *op)))
+        .filter(|op| op.is_regularized() && doc.policy.actions.iter().any(|e| uses(e, *op)))
         .map(|op| op.name())
         .collect();
     if !guarded.is_empty() {
