@@ -7,7 +7,8 @@
 //! (`csp-runtime/m4f-bench`, whose actions must equal the host's bit for bit), and a tiny
 //! sweep on a real one-node Slurm cluster (`tools/slurm/test_sweep.sh`: a job array, one run
 //! requeued mid-way that must resume to the uninterrupted run's checkpoint, the results job's
-//! table). Setup it needs is done here too: the MuJoCo library is fetched first (`cargo xtask
+//! table), and the Python package (`csp-py/tools/test.sh`: the wheel built by maturin into a
+//! fresh virtualenv, pytest on it). Setup it needs is done here too: the MuJoCo library is fetched first (`cargo xtask
 //! mujoco`), the bare-metal target is added with rustup when it is missing, and QEMU, Slurm
 //! and munge are installed with apt-get when they are missing and the user is root;
 //! `--no-install` leaves them alone (the steps that need them are then skipped with a
@@ -33,6 +34,10 @@ const NO_STD_CRATES: &[&str] = &[
 /// The Cortex-M4F image run under QEMU (a crate outside the workspace, like the above).
 const M4F_BENCH_MANIFEST: &str = "csp-runtime/m4f-bench/Cargo.toml";
 
+/// The Python package (outside the workspace: it links against Python), built by maturin into
+/// `target/py/` (`csp-py/tools/test.sh`).
+const PYTHON_MANIFEST: &str = "csp-py/Cargo.toml";
+
 /// Options of `cargo xtask test`.
 #[derive(Debug, Default)]
 pub struct Options {
@@ -51,7 +56,10 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
         step("cargo fmt --check", || {
             cargo(root, &["fmt", "--all", "--", "--check"])?;
             // The crates outside the workspace (`--all` does not reach them).
-            for manifest in NO_STD_CRATES.iter().chain([&M4F_BENCH_MANIFEST]) {
+            for manifest in NO_STD_CRATES
+                .iter()
+                .chain([&M4F_BENCH_MANIFEST, &PYTHON_MANIFEST])
+            {
                 cargo(root, &["fmt", "--manifest-path", manifest, "--", "--check"])?;
             }
             Ok(())
@@ -69,12 +77,26 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
                     "-D",
                     "warnings",
                 ],
+            )?;
+            cargo(
+                root,
+                &[
+                    "clippy",
+                    "--manifest-path",
+                    PYTHON_MANIFEST,
+                    "--target-dir",
+                    "target/py/cargo",
+                    "--",
+                    "-D",
+                    "warnings",
+                ],
             )
         })?;
     }
     step("cargo test", || {
         cargo(root, &["test", "--workspace", "--features", FEATURES])
     })?;
+    step("Python package", || bash(root, "csp-py/tools/test.sh", &[]))?;
     let install = !opts.no_install;
     step("sweep on Slurm", || slurm_sweep(root, install))?;
     step("cargo doc", || {
