@@ -1,10 +1,12 @@
-//! `csp._csp`: csp-runtime's policies for Python. The Python package `csp` (`python/csp/`)
+//! `csp._csp`: csp-runtime's policies and csp-envs' task families for Python. The Python package `csp` (`python/csp/`)
 //! re-exports [`Policy`] and adds the sympy form (`csp/_sympy.py`), which reads the trees this
 //! module hands out ([`Policy::_tree`]) and the operator constants of [`constants`].
 //!
 //! Evaluation is csp-runtime's compiled program, in `float64` or `float32` as the input array
 //! is, one state (1-D) or a batch (2-D, rows evaluated side by side, the same bits as one at a
 //! time), with no Python loop per row.
+
+mod envs;
 
 use csp_runtime::{Expr, ParseError, Policy as RtPolicy, PolicyError as RtPolicyError, Program};
 use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods, ToPyArray};
@@ -355,6 +357,10 @@ fn constants<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
 #[pymodule]
 fn _csp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Policy>()?;
+    m.add_class::<envs::Env>()?;
+    m.add_function(wrap_pyfunction!(envs::tasks, m)?)?;
+    m.add_function(wrap_pyfunction!(envs::rollout, m)?)?;
+    m.add("FAMILIES", csp_envs::FAMILY_NAMES.to_vec())?;
     m.add("PolicyError", m.py().get_type::<PolicyError>())?;
     m.add("OPERATOR_CONSTANTS", constants(m.py())?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

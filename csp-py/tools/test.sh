@@ -7,12 +7,15 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 out=$PWD/target/py
 venv=$out/venv
-rm -rf "$venv" "$out/wheels"
+# maturin patches the library it copies into $out/cargo/maturin in place when it bundles
+# MuJoCo; a second build would find that patched copy, so it starts without one.
+rm -rf "$venv" "$out/wheels" "$out/cargo/maturin"
 python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "maturin==1.16.0" "numpy>=1.21" "sympy>=1.9" "pytest>=7"
-CARGO_TARGET_DIR=$out/cargo "$venv/bin/maturin" build --release --quiet \
-    --manifest-path csp-py/Cargo.toml --out "$out/wheels"
+    "maturin[patchelf]==1.16.0" "numpy>=1.21" "sympy>=1.9" "pytest>=7" "gymnasium>=1.0"
+# maturin copies the MuJoCo library into the wheel with patchelf (from the virtualenv).
+PATH="$venv/bin:$PATH" CARGO_TARGET_DIR=$out/cargo "$venv/bin/maturin" build --release --quiet \
+    --manifest-path csp-py/Cargo.toml --features mujoco --out "$out/wheels"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps "$out"/wheels/csp-*.whl
 cd "$out"
 "$venv/bin/python" -m pytest -q -p no:cacheprovider "$OLDPWD/csp-py/tests"

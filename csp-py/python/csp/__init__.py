@@ -8,9 +8,20 @@ controllers link, so the actions are the runtime's to the bit::
     policy = csp.Policy.load("examples/policies/cartpole/test-task-00.txt")
     policy.act(np.zeros(4))          # one state; a (N, 4) array gives (N, 1)
 
-``policy.to_sympy()`` gives the formulas as sympy expressions (``pip install "csp[sympy]"``).
+``policy.to_sympy()`` gives the formulas as sympy expressions (``pip install "csp[sympy]"``),
+and ``csp.make(family, task=...)`` the task families as Gymnasium environments
+(``pip install "csp[gym]"``).
 """
 
-from ._csp import OPERATOR_CONSTANTS, Policy, PolicyError, __version__
+from ._csp import FAMILIES, OPERATOR_CONSTANTS, Policy, PolicyError, __version__
 
-__all__ = ["Policy", "PolicyError", "OPERATOR_CONSTANTS", "__version__"]
+__all__ = ["Policy", "PolicyError", "OPERATOR_CONSTANTS", "FAMILIES", "make", "make_vec", "tasks", "__version__"]
+
+
+def __getattr__(name):
+    # The environments need gymnasium, an optional dependency: imported on first use.
+    if name in ("make", "make_vec", "tasks", "CspEnv"):
+        from . import envs
+
+        return getattr(envs, name)
+    raise AttributeError(f"module 'csp' has no attribute {name!r}")

@@ -1,0 +1,173 @@
+//! The task families of csp-envs for Python: [`Env`] is one environment (the Gymnasium
+//! wrapper `csp.make` sits on it, in `python/csp/envs.py`), [`tasks`] a family's seeded task
+//! sets, [`rollout`] a whole episode stepped in Rust (what the tests compare the wrapper with).
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, ToPyArray};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::Mutex;
+
+fn env_error(e: csp_envs::EnvError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A task from its JSON object of parameters.
+fn parse_task(json: &str) -> PyResult<csp_envs::Task> {
+    serde_json::from_str(json)
+        .map_err(|e| PyValueError::new_err(format!("task {json}: not a JSON object ({e})")))
+}
+
+/// One environment of a family, on one task. The environment sits behind a mutex: Python
+/// objects may be shared between threads, csp-envs' environments only moved.
+#[pyclass(module = "csp")]
+pub struct Env(Mutex<Stepper>);
+
+/// An environment and its observation buffer.
+struct Stepper {
+    env: Box<dyn csp_envs::Env>,
+    obs: Vec<f64>,
+}
+
+impl Stepper {
+    fn open(family: &str, task: Option<&str>) -> PyResult<Self> {
+        let fam = csp_envs::family(family).map_err(env_error)?;
+        let mut env = fam.make_env().map_err(env_error)?;
+        if let Some(t) = task {
+            env.set_task(&parse_task(t)?).map_err(env_error)?;
+        }
+        let obs = vec![0.0; env.spec().obs_dim];
+        Ok(Self { env, obs })
+    }
+}
+
+impl Env {
+    /// The stepper (a panic in an earlier call cannot leave it half-updated in a way that
+    /// matters here: the next reset starts over).
+    fn lock(&self) -> std::sync::MutexGuard<'_, Stepper> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+#[pymethods]
+impl Env {
+    /// The environment of `family` on `task` (a JSON object of parameters; None: the family's
+    /// default task).
+    #[new]
+    #[pyo3(signature = (family, task=None))]
+    fn new(family: &str, task: Option<&str>) -> PyResult<Self> {
+        Ok(Self(Mutex::new(Stepper::open(family, task)?)))
+    }
+
+    /// Switches to another task (a JSON object of parameters); takes effect at the next reset.
+    fn set_task(&mut self, task: &str) -> PyResult<()> {
+        self.lock()
+            .env
+            .set_task(&parse_task(task)?)
+            .map_err(env_error)
+    }
+
+    /// The spaces and names: a dict of `name`, `obs_dim`, `action_dim`, `obs_names`,
+    /// `obs_low`, `obs_high`, `action_low`, `action_high`, `horizon`.
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let stepper = self.lock();
+        let s = stepper.env.spec();
+        let d = PyDict::new(py);
+        d.set_item("name", s.name)?;
+        d.set_item("obs_dim", s.obs_dim)?;
+        d.set_item("action_dim", s.action_dim)?;
+        d.set_item("obs_names", s.obs_names.clone())?;
+        d.set_item("obs_low", s.obs_low.clone())?;
+        d.set_item("obs_high", s.obs_high.clone())?;
+        d.set_item("action_low", s.action_low.clone())?;
+        d.set_item("action_high", s.action_high.clone())?;
+        d.set_item("horizon", s.horizon)?;
+        Ok(d)
+    }
+
+    /// Starts an episode from the state `seed` draws; returns the observation.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f64>> {
+        let mut s = self.lock();
+        let Stepper { env, obs } = &mut *s;
+        env.reset(seed, obs);
+        obs.to_pyarray(py)
+    }
+
+    /// One step: `(observation, reward, terminated, truncated)`.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool)> {
+        let a = action.as_slice()?;
+        let mut s = self.lock();
+        let Stepper { env, obs } = &mut *s;
+        let n = env.spec().action_dim;
+        if a.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "an action of {} values, expected {n}",
+                a.len()
+            )));
+        }
+        let r = env.step(a, obs);
+        Ok((obs.to_pyarray(py), r.reward, r.terminated, r.truncated))
+    }
+
+    /// The current state drawn `width` pixels wide: an `(height, width, 3)` `uint8` array.
+    fn render<'py>(&self, py: Python<'py>, width: u32) -> PyResult<Bound<'py, PyAny>> {
+        let frame = csp_envs::render::Frame::render(&self.lock().env.scene(), width);
+        let shape = [frame.height as usize, frame.width as usize, 3];
+        Ok(frame.rgb.to_pyarray(py).reshape(shape)?.into_any())
+    }
+}
+
+/// The family's seeded task sets: `split` "train" or "test", each task a JSON object.
+#[pyfunction]
+#[pyo3(signature = (family, split="train", seed=0))]
+pub fn tasks(family: &str, split: &str, seed: u64) -> PyResult<Vec<String>> {
+    let set = csp_envs::family(family)
+        .map_err(env_error)?
+        .sample_tasks(seed);
+    let list = match split {
+        "train" => set.train,
+        "test" => set.test,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "split {other:?}: expected \"train\" or \"test\""
+            )));
+        }
+    };
+    Ok(list
+        .iter()
+        .map(|t| serde_json::to_string(t).unwrap_or_default())
+        .collect())
+}
+
+/// Steps one episode entirely in Rust: reset with `seed`, then the rows of `actions` until
+/// the episode ends; returns the observations (reset's first) and the rewards.
+#[pyfunction]
+#[pyo3(signature = (family, task, seed, actions))]
+pub fn rollout<'py>(
+    py: Python<'py>,
+    family: &str,
+    task: Option<&str>,
+    seed: u64,
+    actions: PyReadonlyArray2<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Vec<f64>)> {
+    let mut env = Stepper::open(family, task)?;
+    let n = env.env.spec().obs_dim;
+    env.env.reset(seed, &mut env.obs);
+    let mut observations = env.obs.clone();
+    let mut rewards = Vec::new();
+    for a in actions.as_array().rows() {
+        let a: Vec<f64> = a.to_vec();
+        let r = env.env.step(&a, &mut env.obs);
+        observations.extend_from_slice(&env.obs);
+        rewards.push(r.reward);
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+    let rows = observations.len() / n;
+    Ok((observations.to_pyarray(py).reshape([rows, n])?, rewards))
+}
