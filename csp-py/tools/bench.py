@@ -1,0 +1,128 @@
+#!/usr/bin/env python3
+"""csp from Python beside the alternatives, on this machine: medians of interleaved rounds.
+
+1. Environments: microseconds per `env.step` of `csp.make(family)` against Gymnasium's own
+   environment for the same family (the ids and action tables of tools/bench_gym.py, which
+   compares the Rust environments without Python), both called from Python with NumPy actions,
+   episodes reset inside the timed loop.
+2. Policies: `Policy.act` on a batch of states (a shipped cart-pole policy, the benchmark's
+   Hopper policy) against PEARL's actor MLP, (obs + 5 latent) -> 300 -> 300 -> 300 -> 2A with
+   ReLU, in NumPy float32 on the same batch (PyTorch is not installed here: its Linux wheel
+   from PyPI brings the CUDA libraries).
+
+    target/py/venv/bin/pip install "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 box2d==2.3.10
+    target/py/venv/bin/python csp-py/tools/bench.py [--rounds 7] [--round-ms 300]
+
+(`bash csp-py/tools/test.sh` makes target/py/venv with csp installed.) Families whose Gymnasium
+environment cannot be made (a missing extra) are reported as such.
+"""
+
+import argparse
+import pathlib
+import statistics
+import sys
+import time
+
+import numpy as np
+
+import csp
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools"))
+from bench_gym import FAMILIES, PERIOD, action_table  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+
+
+def us_per_step(env, table, steps):
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for t in range(steps):
+        _, _, terminated, truncated, _ = env.step(table[t % PERIOD])
+        if terminated or truncated:
+            env.reset()
+    return (time.perf_counter() - start) * 1e6 / steps
+
+
+def bench_envs(args):
+    print("| family | Gymnasium (us/step) | csp.make (us/step) | Gymnasium / csp |")
+    print("|---|---|---|---|")
+    for family, (gym_id, kwargs, discrete, _) in FAMILIES.items():
+        ours = csp.make(family)
+        ours_table = action_table(ours, False)
+        try:
+            theirs = gym.make(gym_id, **kwargs)
+        except Exception as e:  # a missing extra (mujoco, box2d)
+            print(f"| {family} | not available ({type(e).__name__}) | | |")
+            continue
+        theirs_table = action_table(theirs, discrete)
+        steps = max(PERIOD, int(args.round_ms * 1e3 / us_per_step(theirs, theirs_table, PERIOD)))
+        g, c = [], []
+        for _ in range(args.rounds):
+            g.append(us_per_step(theirs, theirs_table, steps))
+            c.append(us_per_step(ours, ours_table, steps))
+        g, c = statistics.median(g), statistics.median(c)
+        print(f"| {family} ({gym_id}) | {g:.2f} | {c:.2f} | {g / c:.2f} |")
+
+
+def pearl_actor(obs_dim, action_dim, rng):
+    sizes = [obs_dim + 5, 300, 300, 300, 2 * action_dim]
+    return [
+        (rng.standard_normal((m, n)).astype(np.float32) / np.sqrt(m), np.zeros(n, np.float32))
+        for m, n in zip(sizes, sizes[1:])
+    ]
+
+
+def mlp(layers, x):
+    for i, (w, b) in enumerate(layers):
+        x = x @ w + b
+        if i < len(layers) - 1:
+            np.maximum(x, 0, out=x)
+    return x
+
+
+def median_us(f, rounds):
+    f()
+    times = []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        f()
+        times.append((time.perf_counter() - start) * 1e6)
+    return statistics.median(times)
+
+
+def bench_policies(args):
+    rng = np.random.default_rng(0)
+    policies = {
+        "cartpole (test task 0)": csp.Policy.load(ROOT / "examples/policies/cartpole/test-task-00.json"),
+        "hopper (benchmark)": csp.Policy.load(ROOT / "csp-runtime/benches/policies/hopper.csp"),
+    }
+    print()
+    print("| policy | batch | Policy.act f32 (us) | Policy.act f64 (us) | NumPy PEARL MLP f32 (us) | MLP / act f32 |")
+    print("|---|---|---|---|---|---|")
+    for name, policy in policies.items():
+        layers = pearl_actor(policy.obs_dim, policy.action_dim, rng)
+        for batch in (1, 256):
+            x64 = rng.uniform(-1, 1, (batch, policy.obs_dim))
+            x32 = x64.astype(np.float32)
+            z = np.concatenate([x32, np.zeros((batch, 5), np.float32)], axis=1)
+            a32, a64, m = [], [], []
+            for _ in range(args.rounds):
+                a32.append(median_us(lambda: policy.act(x32), 50))
+                a64.append(median_us(lambda: policy.act(x64), 50))
+                m.append(median_us(lambda: mlp(layers, z), 50))
+            a32, a64, m = (statistics.median(v) for v in (a32, a64, m))
+            print(f"| {name} | {batch} | {a32:.2f} | {a64:.2f} | {m:.2f} | {m / a32:.1f} |")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--rounds", type=int, default=7)
+    p.add_argument("--round-ms", type=float, default=300.0)
+    args = p.parse_args()
+    bench_envs(args)
+    bench_policies(args)
+
+
+if __name__ == "__main__":
+    main()
