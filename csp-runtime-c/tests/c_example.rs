@@ -59,13 +59,8 @@ fn build() -> &'static [(&'static str, PathBuf)] {
 }
 
 fn build_all() -> Vec<(&'static str, PathBuf)> {
-    let (src, include, libs, dir) = (
-        root().join("examples/c/cartpole.c"),
-        root().join("csp-runtime-c/include"),
-        library_dir(),
-        work_dir(),
-    );
-    let c99 = [
+    let (libs, dir) = (library_dir(), work_dir());
+    let c99: &[&str] = &[
         "-std=c99",
         "-Wall",
         "-Wextra",
@@ -73,46 +68,44 @@ fn build_all() -> Vec<(&'static str, PathBuf)> {
         "-pedantic",
         "-O2",
     ];
-    let cxx17 = ["-std=c++17", "-Wall", "-Wextra", "-Werror", "-O2"];
-    let mut built = Vec::new();
-    let exe = dir.join("cartpole-c99");
-    run(Command::new("cc")
-        .args(c99)
-        .arg("-I")
-        .arg(&include)
-        .arg(&src)
-        .arg(libs.join("libcsp_runtime_c.a"))
-        .args(NATIVE_LIBS)
-        .arg("-o")
-        .arg(&exe));
-    built.push(("C99, static", exe));
-    let exe = dir.join("cartpole-cxx17");
-    run(Command::new("c++")
-        .args(cxx17)
-        .arg("-I")
-        .arg(&include)
-        .args(["-x", "c++"])
-        .arg(&src)
-        .args(["-x", "none"])
-        .arg(libs.join("libcsp_runtime_c.a"))
-        .args(NATIVE_LIBS)
-        .arg("-o")
-        .arg(&exe));
-    built.push(("C++17, static", exe));
-    let exe = dir.join("cartpole-c99-shared");
-    run(Command::new("cc")
-        .args(c99)
-        .arg("-I")
-        .arg(&include)
-        .arg(&src)
-        .arg(format!("-L{}", libs.display()))
-        .arg(format!("-Wl,-rpath,{}", libs.display()))
-        .arg("-lcsp_runtime_c")
-        .arg("-lm")
-        .arg("-o")
-        .arg(&exe));
-    built.push(("C99, shared", exe));
-    built
+    let cxx17: &[&str] = &[
+        "-std=c++17",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-O2",
+        "-x",
+        "c++",
+    ];
+    // (label, compiler, flags, static library or shared, executable)
+    let builds = [
+        ("C99, static", "cc", c99, true, "cartpole-c99"),
+        ("C++17, static", "c++", cxx17, true, "cartpole-cxx17"),
+        ("C99, shared", "cc", c99, false, "cartpole-c99-shared"),
+    ];
+    builds
+        .into_iter()
+        .map(|(label, compiler, flags, static_lib, name)| {
+            let exe = dir.join(name);
+            let mut cmd = Command::new(compiler);
+            cmd.args(flags)
+                .arg("-I")
+                .arg(root().join("csp-runtime-c/include"))
+                .arg(root().join("examples/c/cartpole.c"));
+            if static_lib {
+                // `-x none`: what follows is not C++ source (after `-x c++`).
+                cmd.args(["-x", "none"])
+                    .arg(libs.join("libcsp_runtime_c.a"))
+                    .args(NATIVE_LIBS);
+            } else {
+                cmd.arg(format!("-L{}", libs.display()))
+                    .arg(format!("-Wl,-rpath,{}", libs.display()))
+                    .args(["-lcsp_runtime_c", "-lm"]);
+            }
+            run(cmd.arg("-o").arg(&exe));
+            (label, exe)
+        })
+        .collect()
 }
 
 /// The episode returns the example prints.
