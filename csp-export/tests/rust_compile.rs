@@ -116,6 +116,10 @@ fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
         .arg(root.join("crate/Cargo.toml"))
         .env("CARGO_TARGET_DIR", root.join("target"))
         .env_remove("RUSTFLAGS")
+        // `cargo xtask test` lints the workspace through clippy-driver as it builds; the
+        // generated crate is compiled as users compile it.
+        .env_remove("RUSTC_WORKSPACE_WRAPPER")
+        .env_remove("CLIPPY_ARGS")
         .output()
         .unwrap();
     assert!(

@@ -64,39 +64,53 @@ pub fn run(root: &Path, opts: &Options) -> Result<()> {
             }
             Ok(())
         })?;
-        step("cargo clippy", || {
-            cargo(
-                root,
-                &[
-                    "clippy",
-                    "--workspace",
-                    "--all-targets",
-                    "--features",
-                    FEATURES,
-                    "--",
-                    "-D",
-                    "warnings",
-                ],
-            )?;
-            cargo(
-                root,
-                &[
-                    "clippy",
-                    "--manifest-path",
-                    PYTHON_MANIFEST,
-                    "--target-dir",
-                    "target/py/cargo",
-                    "--",
-                    "-D",
-                    "warnings",
-                ],
-            )
-        })?;
+        lint_while_building();
+        if lint_env().next().is_some() {
+            // clippy runs inside this build: every target `cargo clippy --all-targets` would
+            // check (benches included), compiled once for the tests and linted as it compiles.
+            step("cargo build, linted by clippy", || {
+                cargo_linted(
+                    root,
+                    &[
+                        "test",
+                        "--workspace",
+                        "--all-targets",
+                        "--no-run",
+                        "--features",
+                        FEATURES,
+                    ],
+                )
+            })?;
+        } else {
+            step("cargo clippy", || {
+                cargo(
+                    root,
+                    &[
+                        "clippy",
+                        "--workspace",
+                        "--all-targets",
+                        "--features",
+                        FEATURES,
+                        "--",
+                        "-D",
+                        "warnings",
+                    ],
+                )
+            })?;
+        }
     }
     step("cargo test", || {
-        cargo(root, &["test", "--workspace", "--features", FEATURES])
+        cargo_linted(root, &["test", "--workspace", "--features", FEATURES])
     })?;
-    step("Python package", || bash(root, "csp-py/tools/test.sh", &[]))?;
+    // The wheel's crate is linted as it compiles too (its own workspace).
+    step("Python package", || {
+        bash_env(
+            root,
+            "csp-py/tools/test.sh",
+            &[],
+            &lint_env().collect::<Vec<_>>(),
+        )
+    })?;
     let install = !opts.no_install;
     step("sweep on Slurm", || slurm_sweep(root, install))?;
     step("cargo doc", || {
@@ -166,12 +180,61 @@ fn cortex_m4f_run(root: &Path, install: bool) -> Result<()> {
     bash(root, "csp-runtime/m4f-bench/run.sh", &[])
 }
 
+/// The environment under which cargo compiles the workspace's own crates with clippy-driver
+/// (`cargo clippy`'s own mechanism: `RUSTC_WORKSPACE_WRAPPER`, lints in `CLIPPY_ARGS`), so one
+/// build both lints with `-D warnings` and produces the test binaries; dependencies are built
+/// as usual. Unset until [`lint_while_building`] finds clippy-driver. Every
+/// workspace build of the suite gets it ([`cargo_linted`]), so their builds match (the tests'
+/// own nested `cargo build` inherits it) instead of rebuilding the workspace without it; the
+/// Python wheel's build gets it too. The `no_std` crates and `cargo doc` do not.
+static LINT_ENV: std::sync::OnceLock<Vec<(String, String)>> = std::sync::OnceLock::new();
+
+fn lint_env() -> impl Iterator<Item = (&'static str, &'static str)> {
+    LINT_ENV
+        .get()
+        .into_iter()
+        .flatten()
+        .map(|(k, v)| (k.as_str(), v.as_str()))
+}
+
+/// Sets [`LINT_ENV`] when rustup knows this toolchain's clippy-driver; otherwise leaves it
+/// empty (the suite then runs `cargo clippy` as a step of its own).
+fn lint_while_building() {
+    let driver = Command::new("rustup")
+        .args(["which", "clippy-driver"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .filter(|p| !p.is_empty() && Path::new(p).is_file());
+    let env = match driver {
+        Some(d) => vec![
+            ("RUSTC_WORKSPACE_WRAPPER".to_string(), d),
+            (
+                "CLIPPY_ARGS".to_string(),
+                "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__".to_string(),
+            ),
+        ],
+        None => {
+            println!("warning: no clippy-driver from rustup: clippy runs as a step of its own");
+            Vec::new()
+        }
+    };
+    let _ = LINT_ENV.set(env);
+}
+
 /// Runs `bash script args...` in `root`, failing when it fails.
 fn bash(root: &Path, script: &str, args: &[&str]) -> Result<()> {
+    bash_env(root, script, args, &[])
+}
+
+/// [`bash`] with `env` added to the script's environment.
+fn bash_env(root: &Path, script: &str, args: &[&str], env: &[(&str, &str)]) -> Result<()> {
     println!("$ bash {script} {}", args.join(" "));
     let status = Command::new("bash")
         .arg(script)
         .args(args)
+        .envs(env.iter().copied())
         .current_dir(root)
         .status()
         .context("could not start bash")?;
@@ -198,7 +261,7 @@ fn slurm_sweep(root: &Path, install: bool) -> Result<()> {
         return Ok(());
     }
     // The binaries of the suite's own selection: a no-op after `cargo test` above.
-    cargo(
+    cargo_linted(
         root,
         &[
             "build",
@@ -315,6 +378,11 @@ fn step(name: &str, f: impl FnOnce() -> Result<()>) -> Result<()> {
 
 fn cargo(root: &Path, args: &[&str]) -> Result<()> {
     cargo_env(root, args, &[])
+}
+
+/// [`cargo`] under [`LINT_ENV`]: the workspace builds that clippy lints as they compile.
+fn cargo_linted(root: &Path, args: &[&str]) -> Result<()> {
+    cargo_env(root, args, &lint_env().collect::<Vec<_>>())
 }
 
 fn cargo_env(root: &Path, args: &[&str], env: &[(&str, &str)]) -> Result<()> {
