@@ -44,18 +44,21 @@ fn policy_error(
     }
 }
 
-fn from_parse_error(py: Python<'_>, e: ParseError) -> PyErr {
+/// The exception for a text-format error; `prefix` (a file name and `: `, or empty) leads
+/// the message.
+fn from_parse_error(py: Python<'_>, prefix: &str, e: ParseError) -> PyErr {
     let (line, column) = (e.line, e.column);
-    policy_error(py, e.to_string(), Some(line), Some(column), None)
+    policy_error(py, format!("{prefix}{e}"), Some(line), Some(column), None)
 }
 
-fn from_policy_error(py: Python<'_>, e: RtPolicyError) -> PyErr {
+/// The exception for a JSON or validation error, as [`from_parse_error`].
+fn from_policy_error(py: Python<'_>, prefix: &str, e: RtPolicyError) -> PyErr {
     let (line, column) = match e.kind {
         csp_runtime::ErrorKind::JsonSyntax { line, column, .. } => (Some(line), Some(column)),
         _ => (None, None),
     };
     let path = (!e.path.is_empty()).then(|| e.path.clone());
-    policy_error(py, e.to_string(), line, column, path)
+    policy_error(py, format!("{prefix}{e}"), line, column, path)
 }
 
 /// A closed-form policy: one formula per action dimension, compiled for `float64` and (when
@@ -71,7 +74,7 @@ impl Policy {
     fn new(py: Python<'_>, policy: RtPolicy) -> PyResult<Self> {
         let f64 = policy
             .compile::<f64>()
-            .map_err(|e| from_policy_error(py, e))?;
+            .map_err(|e| from_policy_error(py, "", e))?;
         let f32 = policy.compile::<f32>().ok();
         Ok(Self { policy, f64, f32 })
     }
@@ -112,14 +115,14 @@ impl Policy {
     /// Parses a policy in the text format.
     #[staticmethod]
     fn from_text(py: Python<'_>, text: &str) -> PyResult<Self> {
-        let p = RtPolicy::parse(text).map_err(|e| from_parse_error(py, e))?;
+        let p = RtPolicy::parse(text).map_err(|e| from_parse_error(py, "", e))?;
         Self::new(py, p)
     }
 
     /// Parses a policy in the JSON format.
     #[staticmethod]
     fn from_json(py: Python<'_>, json: &str) -> PyResult<Self> {
-        let p = RtPolicy::from_json(json).map_err(|e| from_policy_error(py, e))?;
+        let p = RtPolicy::from_json(json).map_err(|e| from_policy_error(py, "", e))?;
         Self::new(py, p)
     }
 
@@ -128,20 +131,13 @@ impl Policy {
     fn load(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
         let text = std::fs::read_to_string(&path)
             .map_err(|e| PyOSError::new_err(format!("{}: {e}", path.display())))?;
-        let prefix = |e: PyErr| {
-            let msg = format!("{}: {}", path.display(), e.value(py));
-            let v = e.value(py);
-            let get = |k: &str| v.getattr(k).ok().filter(|x| !x.is_none());
-            let line = get("line").and_then(|x| x.extract().ok());
-            let column = get("column").and_then(|x| x.extract().ok());
-            let jpath = get("path").and_then(|x| x.extract().ok());
-            policy_error(py, msg, line, column, jpath)
-        };
-        if path.extension().is_some_and(|e| e == "json") {
-            Self::from_json(py, &text).map_err(prefix)
+        let prefix = format!("{}: ", path.display());
+        let policy = if path.extension().is_some_and(|e| e == "json") {
+            RtPolicy::from_json(&text).map_err(|e| from_policy_error(py, &prefix, e))?
         } else {
-            Self::from_text(py, &text).map_err(prefix)
-        }
+            RtPolicy::parse(&text).map_err(|e| from_parse_error(py, &prefix, e))?
+        };
+        Self::new(py, policy)
     }
 
     /// The actions for `obs`: shape `(obs_dim,)` gives `(action_dim,)`, `(N, obs_dim)` gives
@@ -152,28 +148,33 @@ impl Policy {
         py: Python<'py>,
         obs: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let np = py.import("numpy")?;
-        let dtype = obs.getattr("dtype").ok();
-        let is_f32 = match &dtype {
-            Some(d) => d.eq(np.getattr("float32")?)?,
-            None => false,
-        };
-        if is_f32 {
+        // A contiguous float64 or float32 array is read in place; anything else is copied
+        // by numpy first (strided arrays as they are, other types converted to float64).
+        let np = || py.import("numpy");
+        if let Ok(arr) = obs.extract::<PyReadonlyArrayDyn<f32>>() {
             let program = self.f32.as_mut().ok_or_else(|| {
                 PyValueError::new_err(
                     "a constant of this policy does not fit in float32: pass float64 observations",
                 )
             })?;
-            let arr = np.call_method1("ascontiguousarray", (obs,))?;
-            let arr: PyReadonlyArrayDyn<f32> = arr.extract()?;
-            Ok(act_with(py, program, arr)?.into_any())
-        } else {
-            let kw = PyDict::new(py);
-            kw.set_item("dtype", np.getattr("float64")?)?;
-            let arr = np.call_method("ascontiguousarray", (obs,), Some(&kw))?;
-            let arr: PyReadonlyArrayDyn<f64> = arr.extract()?;
-            Ok(act_with(py, &mut self.f64, arr)?.into_any())
+            let arr = if arr.is_c_contiguous() {
+                arr
+            } else {
+                np()?.call_method1("ascontiguousarray", (obs,))?.extract()?
+            };
+            return Ok(act_with(py, program, arr)?.into_any());
         }
+        let arr = match obs.extract::<PyReadonlyArrayDyn<f64>>() {
+            Ok(arr) if arr.is_c_contiguous() => arr,
+            _ => {
+                let kw = PyDict::new(py);
+                kw.set_item("dtype", np()?.getattr("float64")?)?;
+                np()?
+                    .call_method("ascontiguousarray", (obs,), Some(&kw))?
+                    .extract()?
+            }
+        };
+        Ok(act_with(py, &mut self.f64, arr)?.into_any())
     }
 
     /// The actions by csp-runtime's tree evaluator (the reference semantics) for one state, in
