@@ -11,6 +11,8 @@ use std::ptr::{null, null_mut};
 
 #[path = "../../csp-runtime/tests/common/mod.rs"]
 mod common;
+mod shipped;
+use shipped::shipped;
 
 /// A handle freed on drop.
 struct Handle(*mut CspPolicy);
@@ -47,25 +49,6 @@ fn text(s: &str) -> Result<Handle, Box<CspError>> {
 
 fn json(s: &str) -> Result<Handle, Box<CspError>> {
     parse_with(csp_policy_from_json, s.as_bytes())
-}
-
-fn shipped() -> Vec<(String, String)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/policies/cartpole");
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            matches!(p.extension().and_then(|e| e.to_str()), Some("txt"))
-                || (p.extension().is_some_and(|e| e == "json")
-                    && !p.to_string_lossy().ends_with(".ctx.json"))
-        })
-        .collect();
-    files.sort();
-    assert_eq!(files.len(), 20, "10 cart-pole policies in two formats");
-    files
-        .into_iter()
-        .map(|p| (p.display().to_string(), std::fs::read_to_string(p).unwrap()))
-        .collect()
 }
 
 /// Equal bits, any NaN counting as the same NaN.
@@ -156,27 +139,22 @@ fn shipped_policies_act_as_the_runtime_in_both_formats_and_precisions() {
             ]
         })
         .collect();
-    for (path, source) in shipped() {
-        let policy = if path.ends_with(".json") {
-            Policy::from_json(&source).unwrap()
+    for s in shipped() {
+        let h = if s.is_json {
+            json(&s.source)
         } else {
-            Policy::parse(&source).unwrap()
-        };
-        let h = if path.ends_with(".json") {
-            json(&source)
-        } else {
-            text(&source)
+            text(&s.source)
         }
-        .unwrap_or_else(|e| panic!("{path}: {}", e.message()));
-        assert_same_actions(&h, &policy, &states);
+        .unwrap_or_else(|e| panic!("{}: {}", s.path.display(), e.message()));
+        assert_same_actions(&h, &s.policy, &states);
     }
 }
 
 #[test]
 fn queries_report_the_policy() {
     let files = shipped();
-    let (_, source) = files.iter().find(|(p, _)| p.ends_with(".txt")).unwrap();
-    let policy = Policy::parse(source).unwrap();
+    let first = files.iter().find(|s| !s.is_json).unwrap();
+    let (source, policy) = (&first.source, &first.policy);
     let h = text(source).unwrap();
     // SAFETY: live handle throughout; returned strings live as long as it.
     unsafe {
@@ -460,8 +438,11 @@ fn status_strings_cover_every_code() {
 #[test]
 fn clones_act_independently_on_other_threads() {
     let files = shipped();
-    let (_, source) = files.iter().find(|(p, _)| p.ends_with("03.txt")).unwrap();
-    let h = text(source).unwrap();
+    let s = files
+        .iter()
+        .find(|s| s.path.ends_with("test-task-03.txt"))
+        .unwrap();
+    let h = text(&s.source).unwrap();
     let obs = [0.1, -0.2, 0.05, 0.3];
     let mut want = [0.0];
     // SAFETY: live handle and arrays.

@@ -8,7 +8,8 @@
 //!
 //! The files are written to `target/tmp/csp-runtime-c-example`.
 
-use csp_runtime::Policy;
+mod shipped;
+use shipped::{Shipped, shipped};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -122,19 +123,10 @@ fn returns(stdout: &str) -> Vec<u32> {
 #[test]
 fn the_c_controller_balances_every_shipped_policy_with_the_runtimes_actions() {
     let built = build();
-    let dir = root().join("examples/policies/cartpole");
-    let mut policies: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            let name = p.file_name().unwrap().to_string_lossy().into_owned();
-            name.ends_with(".txt") || (name.ends_with(".json") && !name.ends_with(".ctx.json"))
-        })
-        .collect();
-    policies.sort();
-    assert_eq!(policies.len(), 20);
+    let policies = shipped();
     for (label, exe) in built {
-        for path in &policies {
+        for s in &policies {
+            let path = &s.path;
             let out = run(Command::new(exe).arg(path).args([
                 "--episodes",
                 "3",
@@ -149,21 +141,16 @@ fn the_c_controller_balances_every_shipped_policy_with_the_runtimes_actions() {
                 "{label}, {}: every episode balances for the 200-step horizon",
                 path.display()
             );
-            check_trace(path, &stdout);
+            check_trace(s, &stdout);
         }
     }
 }
 
 /// Every traced step's action equals csp-runtime's `Program<f64>` on the traced observation,
 /// bit for bit (`%.17g` prints a double exactly enough to read back the same bits).
-fn check_trace(path: &Path, stdout: &str) {
-    let source = std::fs::read_to_string(path).unwrap();
-    let policy = if path.extension().is_some_and(|e| e == "json") {
-        Policy::from_json(&source).unwrap()
-    } else {
-        Policy::parse(&source).unwrap()
-    };
-    let mut program = policy.compile::<f64>().unwrap();
+fn check_trace(s: &Shipped, stdout: &str) {
+    let path = &s.path;
+    let mut program = s.policy.compile::<f64>().unwrap();
     let mut steps = 0;
     for line in stdout.lines().filter_map(|l| l.strip_prefix("step ")) {
         let v: Vec<f64> = line.split(' ').map(|s| s.parse().unwrap()).collect();
