@@ -9,8 +9,9 @@
 //! requeued mid-way that must resume to the uninterrupted run's checkpoint, the results job's
 //! table), and the Python package (`csp-py/tools/test.sh`: the wheel built by maturin into a
 //! fresh virtualenv, pytest on it). Setup it needs is done here too: the MuJoCo library is
-//! fetched first (`cargo xtask mujoco`), the bare-metal target is added with rustup when it is missing, and QEMU, Slurm
-//! and munge are installed with apt-get when they are missing and the user is root;
+//! fetched first (`cargo xtask mujoco`), the bare-metal target is added with rustup when it is
+//! missing, and QEMU, Slurm and munge are installed with apt-get when they are missing and the
+//! user is root;
 //! `--no-install` leaves them alone (the steps that need them are then skipped with a
 //! warning).
 
