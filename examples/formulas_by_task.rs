@@ -16,7 +16,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use csp::export_tasks::{self, TaskExport};
+use csp_export::tasks::{self, TaskExport};
 use csp_runtime::Expr;
 use csp_train::model::CspModel;
 use std::path::PathBuf;
@@ -42,7 +42,7 @@ fn main() -> Result<()> {
         Some(run) => {
             let model = CspModel::load(run, &candle_core::Device::Cpu)
                 .with_context(|| format!("loading {}", run.display()))?;
-            export_tasks::export_test_tasks(&model, args.seed, &run.display().to_string())?
+            tasks::export_test_tasks(&model, args.seed, &run.display().to_string())?
         }
     };
     exports.sort_by(|a, b| {
@@ -52,7 +52,7 @@ fn main() -> Result<()> {
     });
 
     for e in &exports {
-        println!("{}: {}", export_tasks::label(e.index), task_text(e));
+        println!("{}: {}", tasks::label(e.index), task_text(e));
         for line in e.formula_lines() {
             println!("    {line}");
         }

@@ -13,12 +13,10 @@
 //! * the end-to-end tests (`tests/`): a tiny training run through export to the runtime, the
 //!   command-line errors of the binaries, and the shipped files against the current formats.
 //!
-//! Modules used by those:
-//! * [`export_tasks`]: every test task of a model into a directory (context, JSON, Rust, text,
-//!   LaTeX), exactly as `csp-export --task` writes each;
+//! Modules used by those (every test task of a model exported into a directory is
+//! `csp_export::tasks`):
 //! * [`closed_loop`]: episodes of a csp-runtime policy in a csp-envs task;
 //! * [`shipped`]: the model and policies shipped under `examples/`, and their refresh.
 
 pub mod closed_loop;
-pub mod export_tasks;
 pub mod shipped;

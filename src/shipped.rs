@@ -10,14 +10,14 @@
 //! The model file is a run's `model.safetensors` with only the tensors inference reads (the
 //! encoder and the actor: what `CspModel::load` restores), its metadata unchanged; the critics
 //! and their targets are dropped, which makes it a third of the size. The policies are
-//! [`crate::export_tasks`] of that model (seed 0), the contexts naming the model as
+//! [`csp_export::tasks`] of that model (seed 0), the contexts naming the model as
 //! `../../models/cartpole`.
 //!
 //! `tests/shipped.rs` fails when these files go stale against the current formats and
 //! exporter; [`refresh`] rewrites them from a trained run (`tools/refresh-shipped.sh RUN_DIR`).
 
-use crate::export_tasks::{self, TaskExport};
 use anyhow::{Context, Result, bail};
+use csp_export::tasks::{self, TaskExport};
 use csp_train::checkpoint::model_file;
 use csp_train::model::CspModel;
 use csp_train::params::HostTensors;
@@ -98,9 +98,9 @@ pub fn ship_model(from: &Path, to: &Path) -> Result<()> {
 pub fn export_from_shipped_contexts(model: &CspModel) -> Result<Vec<TaskExport>> {
     (0..model.test_tasks().len())
         .map(|k| {
-            let path = policies_dir().join(format!("{}.ctx.json", export_tasks::file_stem(k)));
+            let path = policies_dir().join(format!("{}.ctx.json", tasks::file_stem(k)));
             let ctx = csp_train::ContextFile::load(&path)?;
-            export_tasks::export_from_context(model, k, ctx)
+            tasks::export_from_context(model, k, ctx)
         })
         .collect()
 }
@@ -113,7 +113,7 @@ pub fn refresh(run: Option<&Path>) -> Result<Vec<PathBuf>> {
         ship_model(run, &model_path)?;
     }
     let model = load_model()?;
-    let exports = export_tasks::export_test_tasks(&model, SEED, MODEL_FROM_POLICIES)?;
+    let exports = tasks::export_test_tasks(&model, SEED, MODEL_FROM_POLICIES)?;
     let dir = policies_dir();
     // Remove policies of tasks the new model does not have.
     if dir.is_dir() {
@@ -127,7 +127,7 @@ pub fn refresh(run: Option<&Path>) -> Result<Vec<PathBuf>> {
         }
     }
     let mut written = vec![model_path];
-    written.extend(export_tasks::write_files(&dir, &exports)?);
+    written.extend(tasks::write_files(&dir, &exports)?);
     Ok(written)
 }
 

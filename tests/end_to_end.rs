@@ -5,7 +5,7 @@
 //! keeps a handful of paths).
 
 use csp::closed_loop;
-use csp::export_tasks;
+use csp_export::tasks;
 use csp_runtime::Policy;
 use csp_train::config::{Setting, TrainConfig, family_defaults};
 use csp_train::host::ActMode;
@@ -35,10 +35,10 @@ fn a_tiny_run_exports_policies_that_the_runtime_evaluates_like_the_trainer() {
     trainer.run().unwrap();
     let model = CspModel::load(&run, &candle_core::Device::Cpu).unwrap();
 
-    let exports = export_tasks::export_test_tasks(&model, 0, "..").unwrap();
+    let exports = tasks::export_test_tasks(&model, 0, "..").unwrap();
     assert_eq!(exports.len(), 10);
     let policies = run.join("policies");
-    let written = export_tasks::write_files(&policies, &exports).unwrap();
+    let written = tasks::write_files(&policies, &exports).unwrap();
     assert_eq!(written.len(), 10 * 5);
 
     let family = csp_envs::family("cartpole-fl-ood").unwrap();
@@ -50,10 +50,10 @@ fn a_tiny_run_exports_policies_that_the_runtime_evaluates_like_the_trainer() {
         assert!(
             (1..=200).contains(&kept),
             "{}: {kept} paths kept; the tiny run should leave a few",
-            export_tasks::label(e.index)
+            tasks::label(e.index)
         );
         // The controller's view: the JSON file, compiled by csp-runtime.
-        let path = policies.join(format!("{}.json", export_tasks::file_stem(e.index)));
+        let path = policies.join(format!("{}.json", tasks::file_stem(e.index)));
         let policy = Policy::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
         let mut program = policy.compile::<f64>().unwrap();
         // The trainer's deployed policy for the same z (what its evaluation runs).
@@ -86,7 +86,7 @@ fn a_tiny_run_exports_policies_that_the_runtime_evaluates_like_the_trainer() {
                 assert!(
                     diff <= TOLERANCE,
                     "{} seed {seed}: at {rounded:?} the runtime acts {}, the trainer {want}",
-                    export_tasks::label(e.index),
+                    tasks::label(e.index),
                     got[0]
                 );
             }
@@ -107,7 +107,7 @@ fn a_tiny_run_exports_policies_that_the_runtime_evaluates_like_the_trainer() {
                 trainer_ep.ret,
                 ep.ret,
                 "{} seed {seed}: the trainer's rollout returns {}, the runtime's {}",
-                export_tasks::label(e.index),
+                tasks::label(e.index),
                 trainer_ep.ret,
                 ep.ret
             );

@@ -20,8 +20,8 @@
 mod common;
 
 use common::{binary, root};
-use csp::export_tasks::{self, TaskExport};
 use csp::shipped;
+use csp_export::tasks::{self, TaskExport};
 use csp_runtime::Policy;
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -57,7 +57,7 @@ fn the_shipped_model_loads_with_its_contexts() {
         .len();
     assert!(size < 2 << 20, "the shipped model is {size} bytes");
     for k in 0..10 {
-        let path = shipped::policies_dir().join(format!("{}.ctx.json", export_tasks::file_stem(k)));
+        let path = shipped::policies_dir().join(format!("{}.ctx.json", tasks::file_stem(k)));
         let ctx = csp_train::ContextFile::load(&path).unwrap();
         assert_eq!(
             ctx.task.as_ref(),
@@ -126,9 +126,9 @@ fn the_shipped_policies_are_what_the_exporter_writes_now() {
 fn the_csp_export_binary_writes_the_same_files() {
     let exe = binary("csp-export");
     let e = &current()[3];
-    let ctx = shipped::policies_dir().join(format!("{}.ctx.json", export_tasks::file_stem(3)));
+    let ctx = shipped::policies_dir().join(format!("{}.ctx.json", tasks::file_stem(3)));
     let out = tempfile::tempdir().unwrap();
-    for (format, _) in export_tasks::FORMATS {
+    for (format, _) in tasks::FORMATS {
         let file = out.path().join(format!("p.{}", format.extension()));
         let status = std::process::Command::new(&exe)
             .arg("--task")
@@ -142,13 +142,7 @@ fn the_csp_export_binary_writes_the_same_files() {
         let want = &e
             .files
             .iter()
-            .find(|(n, _)| {
-                n.ends_with(&format!(
-                    "{}.{}",
-                    export_tasks::file_stem(3),
-                    format.extension()
-                ))
-            })
+            .find(|(n, _)| n.ends_with(&format!("{}.{}", tasks::file_stem(3), format.extension())))
             .unwrap()
             .1;
         assert_eq!(&std::fs::read_to_string(&file).unwrap(), want, "{format:?}");

@@ -160,7 +160,7 @@ pub fn task_input(model: &CspModel, ctx: &ContextFile, ctx_name: &str) -> Result
 
 /// Test task `k`'s context: the evaluation protocol's prior trajectories, collected with seed
 /// `seed + k` so each task gets its own trajectories and one `seed` reproduces them all. The
-/// one home of this rule: `csp-export --all-test-tasks` and the root package's batch export
+/// one home of this rule: `csp-export --all-test-tasks` and the batch export ([`crate::tasks`])
 /// must collect the same context for a task, or their formulas would differ.
 pub fn collect_test_task_context(model: &CspModel, k: usize, seed: u64) -> Result<ContextFile> {
     let tasks = model.test_tasks();

@@ -17,6 +17,8 @@
 //!    from the box and from rollouts; [`export`] runs stages 2-5 and refuses on mismatch.
 //! 6. [`mod@print`]: Rust, C, LaTeX and text (JSON is csp-runtime's own format).
 //!
+//! [`tasks`] exports every test task of a run into one directory in every format (the
+//! shipped policies, the quickstart and `csp.export` from Python use it).
 //! [`reprint`] prints an existing policy file in another format (`--policy`), without a model.
 //! [`stats`] summarises many tasks of a run like the paper's tables; [`model`] is the trait
 //! the pipeline reads a model through (implemented by `csp_train::CspModel`).
@@ -31,4 +33,5 @@ pub mod prune;
 pub mod reprint;
 pub mod simplify;
 pub mod stats;
+pub mod tasks;
 pub mod verify;

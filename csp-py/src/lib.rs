@@ -1,4 +1,5 @@
-//! `csp._csp`: csp-runtime's policies and csp-envs' task families for Python. The Python package `csp` (`python/csp/`)
+//! `csp._csp`: csp-runtime's policies, csp-export's exporter and csp-envs' task families for
+//! Python. The Python package `csp` (`python/csp/`)
 //! re-exports [`Policy`] and adds the sympy form (`csp/_sympy.py`), which reads the trees this
 //! module hands out ([`Policy::_tree`]) and the operator constants of [`constants`].
 //!
@@ -7,6 +8,7 @@
 //! time), with no Python loop per row.
 
 mod envs;
+mod export;
 
 use csp_runtime::{Expr, ParseError, Policy as RtPolicy, PolicyError as RtPolicyError, Program};
 use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods, ToPyArray};
@@ -71,7 +73,7 @@ struct Policy {
 }
 
 impl Policy {
-    fn new(py: Python<'_>, policy: RtPolicy) -> PyResult<Self> {
+    pub(crate) fn new(py: Python<'_>, policy: RtPolicy) -> PyResult<Self> {
         let f64 = policy
             .compile::<f64>()
             .map_err(|e| from_policy_error(py, "", e))?;
@@ -363,6 +365,8 @@ fn _csp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(envs::rollout, m)?)?;
     m.add("FAMILIES", csp_envs::FAMILY_NAMES.to_vec())?;
     m.add("PolicyError", m.py().get_type::<PolicyError>())?;
+    m.add_function(wrap_pyfunction!(export::export, m)?)?;
+    m.add("ExportError", m.py().get_type::<export::ExportError>())?;
     m.add("OPERATOR_CONSTANTS", constants(m.py())?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

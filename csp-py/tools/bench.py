@@ -7,10 +7,10 @@
    episodes reset inside the timed loop.
 2. Policies: `Policy.act` on a batch of states (a shipped cart-pole policy, the benchmark's
    Hopper policy) against PEARL's actor MLP, (obs + 5 latent) -> 300 -> 300 -> 300 -> 2A with
-   ReLU, in NumPy float32 on the same batch (PyTorch is not installed here: its Linux wheel
-   from PyPI brings the CUDA libraries).
+   ReLU, in NumPy float32 and (when it is installed) in PyTorch float32 under
+   `torch.inference_mode()`, both on the same batch and on one thread, as `act` runs.
 
-    target/py/venv/bin/pip install "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 box2d==2.3.10
+    target/py/venv/bin/pip install "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 box2d==2.3.10 torch
     target/py/venv/bin/python csp-py/tools/bench.py [--rounds 7] [--round-ms 300]
 
 (`bash csp-py/tools/test.sh` makes target/py/venv with csp installed.) Families whose Gymnasium
@@ -32,6 +32,11 @@ sys.path.insert(0, str(ROOT / "tools"))
 from bench_gym import FAMILIES, PERIOD, action_table  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
+
+try:
+    import torch
+except ImportError:  # the PyTorch columns are left out
+    torch = None
 
 
 def us_per_step(env, table, steps):
@@ -81,6 +86,20 @@ def mlp(layers, x):
     return x
 
 
+def torch_actor(layers):
+    """The same MLP (the same weights) as a PyTorch module, float32."""
+    mods = []
+    for i, (w, b) in enumerate(layers):
+        lin = torch.nn.Linear(*w.shape)
+        with torch.no_grad():
+            lin.weight.copy_(torch.from_numpy(w.T.copy()))
+            lin.bias.copy_(torch.from_numpy(b))
+        mods.append(lin)
+        if i < len(layers) - 1:
+            mods.append(torch.nn.ReLU())
+    return torch.nn.Sequential(*mods).eval()
+
+
 def median_us(f, rounds):
     f()
     times = []
@@ -97,22 +116,46 @@ def bench_policies(args):
         "cartpole (test task 0)": csp.Policy.load(ROOT / "examples/policies/cartpole/test-task-00.json"),
         "hopper (benchmark)": csp.Policy.load(ROOT / "csp-runtime/benches/policies/hopper.csp"),
     }
+    if torch is not None:
+        torch.set_num_threads(1)
+        print(f"\nPyTorch {torch.__version__}, 1 thread")
     print()
-    print("| policy | batch | Policy.act f32 (us) | Policy.act f64 (us) | NumPy PEARL MLP f32 (us) | MLP / act f32 |")
-    print("|---|---|---|---|---|---|")
+    head = "| policy | batch | Policy.act f32 (us) | Policy.act f64 (us) | NumPy PEARL MLP f32 (us) | NumPy / act f32 |"
+    if torch is not None:
+        head += " PyTorch PEARL MLP f32 (us) | PyTorch / act f32 |"
+    print(head)
+    print("|---" * (head.count("|") - 1) + "|")
     for name, policy in policies.items():
         layers = pearl_actor(policy.obs_dim, policy.action_dim, rng)
+        net = torch_actor(layers) if torch is not None else None
         for batch in (1, 256):
             x64 = rng.uniform(-1, 1, (batch, policy.obs_dim))
             x32 = x64.astype(np.float32)
             z = np.concatenate([x32, np.zeros((batch, 5), np.float32)], axis=1)
-            a32, a64, m = [], [], []
+            cases = {
+                "a32": lambda: policy.act(x32),
+                "a64": lambda: policy.act(x64),
+                "numpy": lambda: mlp(layers, z),
+            }
+            if net is not None:
+                cases["torch"] = lambda: torch_forward(net, z)
+                expected = mlp(layers, z)
+                assert np.allclose(torch_forward(net, z), expected, rtol=1e-4, atol=1e-4)
+            times = {k: [] for k in cases}
             for _ in range(args.rounds):
-                a32.append(median_us(lambda: policy.act(x32), 50))
-                a64.append(median_us(lambda: policy.act(x64), 50))
-                m.append(median_us(lambda: mlp(layers, z), 50))
-            a32, a64, m = (statistics.median(v) for v in (a32, a64, m))
-            print(f"| {name} | {batch} | {a32:.2f} | {a64:.2f} | {m:.2f} | {m / a32:.1f} |")
+                for k, f in cases.items():
+                    times[k].append(median_us(f, 50))
+            t = {k: statistics.median(v) for k, v in times.items()}
+            row = f"| {name} | {batch} | {t['a32']:.2f} | {t['a64']:.2f} | {t['numpy']:.2f} | {t['numpy'] / t['a32']:.1f} |"
+            if net is not None:
+                row += f" {t['torch']:.2f} | {t['torch'] / t['a32']:.1f} |"
+            print(row)
+
+
+def torch_forward(net, x):
+    """The module on a NumPy batch and back, as a caller holding NumPy states does it."""
+    with torch.inference_mode():
+        return net(torch.from_numpy(x)).numpy()
 
 
 def main():

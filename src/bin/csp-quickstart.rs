@@ -3,12 +3,12 @@
 //! Train (csp-train's `Trainer`, the CPU setting, its progress bar) -> evaluate the deployed
 //! policy on the out-of-distribution test tasks (csp-train's `evaluate_tasks`, spec section 7)
 //! -> export every test task (csp-export's pipeline with its verification, via
-//! `csp::export_tasks`) -> run each exported formula through csp-runtime -> print.
+//! `csp_export::tasks`) -> run each exported formula through csp-runtime -> print.
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use csp::closed_loop;
-use csp::export_tasks::{self, TaskExport};
+use csp_export::tasks::{self, TaskExport};
 use csp_runtime::Policy;
 use csp_train::checkpoint::BestModel;
 use csp_train::config::{ConfigOverrides, PolicyKind, Setting, TrainConfig};
@@ -117,18 +117,18 @@ fn run(args: &Args) -> Result<()> {
     let mut exports = Vec::new();
     let mut refused = Vec::new();
     for k in 0..tasks.len() {
-        let exported = export_tasks::test_task_context(&model, k, 0, "..")
-            .and_then(|ctx| export_tasks::export_from_context(&model, k, ctx));
+        let exported = tasks::test_task_context(&model, k, 0, "..")
+            .and_then(|ctx| tasks::export_from_context(&model, k, ctx));
         match exported {
             Ok(e) => exports.push(e),
             Err(e) => refused.push((k, format!("{e:#}"))),
         }
     }
-    export_tasks::write_files(&policies, &exports)?;
+    tasks::write_files(&policies, &exports)?;
     let mut formula_returns = Vec::with_capacity(exports.len());
     for e in &exports {
         // The file a controller would load, read back from disk.
-        let path = policies.join(format!("{}.json", export_tasks::file_stem(e.index)));
+        let path = policies.join(format!("{}.json", tasks::file_stem(e.index)));
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
         let policy = Policy::from_json(&text).with_context(|| format!("{}", path.display()))?;
@@ -273,7 +273,7 @@ impl Report<'_> {
             println!(
                 "{} ({}): test return {:.1} (protocol, {} runs), {:.1} (exported formula in \
                  csp-runtime, {} episodes); {kept} of {n_paths} paths, {ops} operations",
-                export_tasks::label(e.index),
+                tasks::label(e.index),
                 Self::task_params(e),
                 self.protocol_returns[e.index],
                 self.args.eval_runs,
@@ -287,7 +287,7 @@ impl Report<'_> {
         for (k, why) in self.refused {
             println!(
                 "{}: test return {:.1} (protocol, {} runs); not exported: {why}",
-                export_tasks::label(*k),
+                tasks::label(*k),
                 self.protocol_returns[*k],
                 self.args.eval_runs
             );
@@ -373,7 +373,7 @@ impl Report<'_> {
             println!(
                 "next: cargo run --release --example controller_json -- --policy {}/{}.json",
                 self.policies.display(),
-                export_tasks::file_stem(e.index)
+                tasks::file_stem(e.index)
             );
         }
     }

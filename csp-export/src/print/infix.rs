@@ -7,7 +7,7 @@
 //! exactly the order `Expr::eval` does (`((b + w1 e1) + w2 e2)`, `b - w e` being `b + (-w) e`
 //! bit for bit), so a compiled Rust formula reproduces the runtime's numbers exactly.
 
-use super::{Prec, PrecTable, operand, parenthesize, precedence};
+use super::{INFIX, Precedence, PrecedenceTable, operand, parenthesize, precedence};
 use csp_runtime::{Expr, Op};
 
 /// How one infix target writes the leaves and operators.
@@ -27,16 +27,9 @@ pub trait Spelling {
     }
 }
 
-/// Precedences of infix targets: `a / b` binds like `a * b`; `1e-5` is an atom.
-pub const INFIX: PrecTable = PrecTable {
-    quotient: Prec::Product,
-    scientific: Prec::Atom,
-    zero_bias: false,
-};
-
-/// The precedences of the target `sp`.
-fn table(sp: &dyn Spelling) -> PrecTable {
-    PrecTable {
+/// The precedences of the target `sp`: csp-runtime's infix table, with its zero bias.
+fn table(sp: &dyn Spelling) -> PrecedenceTable {
+    PrecedenceTable {
         zero_bias: sp.zero_bias(),
         ..INFIX
     }
@@ -47,13 +40,13 @@ pub fn print(e: &Expr, sp: &dyn Spelling) -> String {
     print_prec(e, sp).0
 }
 
-fn operand_str(e: &Expr, sp: &dyn Spelling, need: Prec) -> String {
+fn operand_str(e: &Expr, sp: &dyn Spelling, need: Precedence) -> String {
     let (s, p) = print_prec(e, sp);
     parenthesize(s, p, need, "(", ")")
 }
 
 /// Prints `e` and returns how the printed form binds.
-pub fn print_prec(e: &Expr, sp: &dyn Spelling) -> (String, Prec) {
+pub fn print_prec(e: &Expr, sp: &dyn Spelling) -> (String, Precedence) {
     let prec = precedence(e, table(sp));
     let s = match e {
         Expr::Const(c) => sp.number(*c),
@@ -73,8 +66,8 @@ pub fn print_prec(e: &Expr, sp: &dyn Spelling) -> (String, Prec) {
             };
             format!(
                 "{} {sym} {}",
-                operand_str(a, sp, operand(Prec::Product, false)),
-                operand_str(b, sp, operand(Prec::Product, true)),
+                operand_str(a, sp, operand(Precedence::Product, false)),
+                operand_str(b, sp, operand(Precedence::Product, true)),
             )
         }
         Expr::Linear { terms, bias } => linear(terms, *bias, sp),
@@ -86,12 +79,12 @@ pub fn print_prec(e: &Expr, sp: &dyn Spelling) -> (String, Prec) {
 fn term(w: f64, e: &Expr, sp: &dyn Spelling) -> (bool, String) {
     let negative = w.is_sign_negative();
     let body = if w.abs() == 1.0 {
-        operand_str(e, sp, operand(Prec::Sum, true))
+        operand_str(e, sp, operand(Precedence::Sum, true))
     } else {
         format!(
             "{} * {}",
             sp.number(w.abs()),
-            operand_str(e, sp, operand(Prec::Product, true))
+            operand_str(e, sp, operand(Precedence::Product, true))
         )
     };
     (negative, body)

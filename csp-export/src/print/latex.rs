@@ -8,16 +8,16 @@
 //! (`\operatorname{mul}`, `\operatorname{div}`, `\operatorname{cexp}`, `\operatorname{clog}`,
 //! `\operatorname{cond}`), explained in a comment line above the equations.
 
-use super::{Document, Prec, PrecTable, operand, parenthesize, precedence};
+use super::{Document, Precedence, PrecedenceTable, operand, parenthesize, precedence};
 use crate::interval;
 use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
 use csp_runtime::{Expr, Op};
 use std::fmt::Write;
 
 /// Precedences in LaTeX: `\frac` is an atom, `1.5 \cdot 10^{-7}` a product.
-const LATEX: PrecTable = PrecTable {
-    quotient: Prec::Atom,
-    scientific: Prec::Product,
+const LATEX: PrecedenceTable = PrecedenceTable {
+    quotient: Precedence::Atom,
+    scientific: Precedence::Product,
     zero_bias: false,
 };
 
@@ -87,12 +87,12 @@ impl Printer<'_> {
         interval::guard_may_bind(op, &ranges)
     }
 
-    fn operand(&self, e: &Expr, need: Prec) -> String {
+    fn operand(&self, e: &Expr, need: Precedence) -> String {
         let (s, p) = self.print(e);
         parenthesize(s, p, need, r"\left(", r"\right)")
     }
 
-    fn print(&self, e: &Expr) -> (String, Prec) {
+    fn print(&self, e: &Expr) -> (String, Precedence) {
         let prec = precedence(e, LATEX);
         let s = match e {
             Expr::Const(c) => number(*c),
@@ -109,8 +109,8 @@ impl Printer<'_> {
             }
             Expr::Product(a, b) => format!(
                 r"{} \cdot {}",
-                self.operand(a, operand(Prec::Product, false)),
-                self.operand(b, operand(Prec::Product, true))
+                self.operand(a, operand(Precedence::Product, false)),
+                self.operand(b, operand(Precedence::Product, true))
             ),
             Expr::Quotient(a, b) => {
                 format!(r"\frac{{{}}}{{{}}}", self.print(a).0, self.print(b).0)
@@ -123,18 +123,18 @@ impl Printer<'_> {
     /// One item of a sum: its sign and magnitude.
     fn term(&self, w: f64, e: &Expr) -> (bool, String) {
         if w.abs() == 1.0 {
-            return (w < 0.0, self.operand(e, operand(Prec::Sum, true)));
+            return (w < 0.0, self.operand(e, operand(Precedence::Sum, true)));
         }
         let (s, p) = self.print(e);
         // Juxtaposition needs a factor that does not start with a sign or a digit.
-        let body = if p < Prec::Product || p == Prec::Neg {
+        let body = if p < Precedence::Product || p == Precedence::Unary {
             format!(r"\left({s}\right)")
         } else {
             s
         };
         let coef = number(w.abs());
         let starts_with_digit = body.starts_with(|c: char| c.is_ascii_digit() || c == '.');
-        let sep = if starts_with_digit || coef.contains(r"\cdot") && p == Prec::Product {
+        let sep = if starts_with_digit || coef.contains(r"\cdot") && p == Precedence::Product {
             r" \cdot "
         } else {
             " "

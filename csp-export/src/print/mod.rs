@@ -1,6 +1,6 @@
 //! Printers: one tree, one printer per target.
 //!
-//! Every printer matches exhaustively on [`Expr`] and decides parentheses with the one
+//! Every printer matches exhaustively on [`Expr`](csp_runtime::Expr) and decides parentheses with the one
 //! [`precedence`] table and the one [`parenthesize`] helper here, so the targets cannot
 //! disagree on how `a - (b + c)` or `w * (x * y)` is grouped. What each operator is (its name,
 //! whether it is regularized, its LaTeX spelling, its cost) is csp-runtime's operator table
@@ -19,7 +19,7 @@ pub mod rust;
 pub mod text;
 
 use crate::interval::Interval;
-use csp_runtime::{Expr, Policy};
+use csp_runtime::Policy;
 
 /// What a printer prints: the policy and the facts of its export.
 #[derive(Clone, Debug)]
@@ -116,38 +116,10 @@ pub fn render(
     }
 }
 
-/// How tightly a printed expression binds, weakest first.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Prec {
-    /// `a + b`, `a - b`.
-    Sum,
-    /// `a * b`, `w x`, `a / b` (infix targets).
-    Product,
-    /// A leading minus: `-x`, `-0.5 x`.
-    Neg,
-    /// `a^b`.
-    Power,
-    /// Variables, non-negative numbers, calls, anything bracketed.
-    Atom,
-}
-
-/// Target-dependent entries of the precedence table.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PrecTable {
-    /// How an exact quotient binds: `Product` for `a / b`, `Atom` for `\frac{a}{b}`.
-    pub quotient: Prec,
-    /// How a number written with an exponent binds: `Atom` for `1e-5`, `Product` for
-    /// `10^{-5}` notation.
-    pub scientific: Prec,
-    /// Whether a zero bias is written where csp-runtime's compiled program adds it (see
-    /// [`writes_bias`]), so that a sum has the program's sign of zero.
-    pub zero_bias: bool,
-}
-
-/// Whether `v` is printed with an exponent (`1.5e-7`): outside `[1e-4, 1e6)` in magnitude.
-pub fn is_scientific(v: f64) -> bool {
-    v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs())
-}
+// The precedence table and the number format are csp-runtime's, shared with its text printer.
+pub use csp_runtime::text::{
+    INFIX, Precedence, PrecedenceTable, is_scientific, operand, precedence, shortest, writes_bias,
+};
 
 /// `v` exactly, in hexadecimal (C99's `%a` notation): `0x1.8p+1` for 3, `-0x1.47ae147ae147bp-7`
 /// for -0.01, `0x0p+0` for zero, `0x0.8p-1022` for a subnormal. Finite values only.
@@ -170,83 +142,20 @@ pub fn hex_float(v: f64) -> String {
     format!("{sign}0x{lead}{point}{digits}p{e:+}")
 }
 
-/// The shortest decimal that reads back as exactly `v`, with an exponent outside
-/// `[1e-4, 1e6)`: `0.83`, `-2.5`, `1.5e-7`, `3e7`. Integers print without a fraction.
-pub fn shortest(v: f64) -> String {
-    if is_scientific(v) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
-}
-
-/// The precedence of `e` as printed by a target with table `t`.
-pub fn precedence(e: &Expr, t: PrecTable) -> Prec {
-    let number = |c: f64| {
-        if c < 0.0 || (c == 0.0 && c.is_sign_negative()) {
-            Prec::Neg
-        } else if is_scientific(c) {
-            t.scientific
-        } else {
-            Prec::Atom
-        }
-    };
-    match e {
-        Expr::Const(c) => number(*c),
-        Expr::Var(_) | Expr::Call(..) => Prec::Atom,
-        Expr::Linear { terms, bias } => match terms.as_slice() {
-            [] => number(*bias),
-            [(w, inner)] if !writes_bias(terms, *bias, t.zero_bias) => {
-                if *w == 1.0 {
-                    precedence(inner, t)
-                } else if w.is_sign_negative() {
-                    Prec::Neg
-                } else {
-                    Prec::Product
-                }
-            }
-            _ => Prec::Sum,
-        },
-        Expr::Product(..) => Prec::Product,
-        Expr::Quotient(..) => t.quotient,
-    }
-}
-
-/// Whether the sum `bias + w_1 e_1 + ...` is printed with its bias: always where the bias is
-/// nonzero or alone. A zero one only where the target asks for it (`zero_bias`), and then as
-/// csp-runtime's compiled program adds it: in every sum but `0 + 1*e` of a non-constant `e`,
-/// which the program reads as `e` itself (constant sums it folds with the tree evaluator,
-/// which adds every bias).
-pub fn writes_bias(terms: &[(f64, Expr)], bias: f64, zero_bias: bool) -> bool {
-    if bias != 0.0 || terms.is_empty() {
-        return true;
-    }
-    zero_bias && !matches!(terms, [(w, e)] if *w == 1.0 && e.max_var().is_some())
-}
-
 /// `s` (printed with precedence `child`) in `open`/`close` brackets where it would otherwise
 /// bind more loosely than its parent needs: an operand at position `need` requires
 /// `child >= need`.
-pub fn parenthesize(s: String, child: Prec, need: Prec, open: &str, close: &str) -> String {
+pub fn parenthesize(
+    s: String,
+    child: Precedence,
+    need: Precedence,
+    open: &str,
+    close: &str,
+) -> String {
     if child >= need {
         s
     } else {
         format!("{open}{s}{close}")
-    }
-}
-
-/// The weakest precedence an operand may have at a given position: the left operand of a
-/// left-associative operator of precedence `p` may bind like `p`, the right one must bind
-/// tighter (so `a - (b - c)` and `a / (b * c)` keep their brackets).
-pub fn operand(p: Prec, right: bool) -> Prec {
-    if !right {
-        return p;
-    }
-    match p {
-        Prec::Sum => Prec::Product,
-        Prec::Product => Prec::Neg,
-        Prec::Neg => Prec::Power,
-        Prec::Power | Prec::Atom => Prec::Atom,
     }
 }
 
@@ -269,12 +178,7 @@ pub fn variable_names(given: &[String], n: usize, valid: impl Fn(&str) -> bool) 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const INFIX: PrecTable = PrecTable {
-        quotient: Prec::Product,
-        scientific: Prec::Atom,
-        zero_bias: false,
-    };
+    use csp_runtime::Expr;
 
     #[test]
     fn hex_floats_are_exact() {
@@ -301,12 +205,12 @@ mod tests {
             terms: vec![(2.0, x())],
             bias: 0.0,
         };
-        let c = PrecTable {
+        let c = PrecedenceTable {
             zero_bias: true,
             ..INFIX
         };
-        assert_eq!(precedence(&scaled, INFIX), Prec::Product);
-        assert_eq!(precedence(&scaled, c), Prec::Sum);
+        assert_eq!(precedence(&scaled, INFIX), Precedence::Product);
+        assert_eq!(precedence(&scaled, c), Precedence::Sum);
     }
 
     #[test]
@@ -343,16 +247,16 @@ mod tests {
             terms: vec![(-1.0, Expr::Var(0))],
             bias: 0.0,
         };
-        assert_eq!(precedence(&sum, INFIX), Prec::Sum);
-        assert_eq!(precedence(&scaled, INFIX), Prec::Product);
-        assert_eq!(precedence(&negated, INFIX), Prec::Neg);
-        assert_eq!(precedence(&Expr::Const(-1.0), INFIX), Prec::Neg);
-        assert_eq!(precedence(&Expr::Var(3), INFIX), Prec::Atom);
+        assert_eq!(precedence(&sum, INFIX), Precedence::Sum);
+        assert_eq!(precedence(&scaled, INFIX), Precedence::Product);
+        assert_eq!(precedence(&negated, INFIX), Precedence::Unary);
+        assert_eq!(precedence(&Expr::Const(-1.0), INFIX), Precedence::Unary);
+        assert_eq!(precedence(&Expr::Var(3), INFIX), Precedence::Atom);
         assert_eq!(
             parenthesize(
                 "a + b".into(),
-                Prec::Sum,
-                operand(Prec::Product, true),
+                Precedence::Sum,
+                operand(Precedence::Product, true),
                 "(",
                 ")"
             ),
@@ -361,8 +265,8 @@ mod tests {
         assert_eq!(
             parenthesize(
                 "a * b".into(),
-                Prec::Product,
-                operand(Prec::Product, false),
+                Precedence::Product,
+                operand(Precedence::Product, false),
                 "(",
                 ")"
             ),
@@ -371,8 +275,8 @@ mod tests {
         assert_eq!(
             parenthesize(
                 "a * b".into(),
-                Prec::Product,
-                operand(Prec::Product, true),
+                Precedence::Product,
+                operand(Precedence::Product, true),
                 "(",
                 ")"
             ),

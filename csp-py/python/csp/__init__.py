@@ -8,14 +8,16 @@ controllers link, so the actions are the runtime's to the bit::
     policy = csp.Policy.load("examples/policies/cartpole/test-task-00.txt")
     policy.act(np.zeros(4))          # one state; a (N, 4) array gives (N, 1)
 
+``csp.export(model, context)`` runs the exporter itself: a trained model and a task's context
+(a context file, or a test task's index) in, that task's verified policy out.
 ``policy.to_sympy()`` gives the formulas as sympy expressions (``pip install "csp[sympy]"``),
 and ``csp.make(family, task=...)`` the task families as Gymnasium environments
 (``pip install "csp[gym]"``).
 """
 
-from ._csp import FAMILIES, OPERATOR_CONSTANTS, Policy, PolicyError, __version__
+from ._csp import FAMILIES, OPERATOR_CONSTANTS, ExportError, Policy, PolicyError, __version__, export
 
-__all__ = ["Policy", "PolicyError", "OPERATOR_CONSTANTS", "FAMILIES", "make", "make_vec", "tasks", "__version__"]
+__all__ = ["Policy", "PolicyError", "export", "ExportError", "OPERATOR_CONSTANTS", "FAMILIES", "make", "make_vec", "tasks", "__version__"]
 
 
 def __getattr__(name):

@@ -16,6 +16,24 @@ class PolicyError(ValueError):
     column: Optional[int]
     path: Optional[str]
 
+class ExportError(ValueError):
+    """An export that could not be done (missing or unfitting file, failed verification)."""
+
+def export(
+    model: Optional[Union[str, "PathLike[str]"]],
+    context: Union[int, str, "PathLike[str]"],
+    *,
+    digits: Optional[Union[int, str]] = None,
+    seed: int = 0,
+) -> "Policy":
+    """One task's pruned, verified policy: csp-export's pipeline, as `csp-export --task`.
+
+    ``model``: a run directory, checkpoint or ``model.safetensors`` (None: the one the context
+    file names). ``context``: a context file (``csp-train collect-context``), or a test task's
+    index (its context collected as ``csp-export --all-test-tasks`` does, seeded by ``seed``).
+    ``digits``: ``"exact"`` (default), ``"auto"`` (fewest digits within 1e-7) or 1-17.
+    """
+
 class Policy:
     """A closed-form policy: one formula per action, evaluated by csp-runtime."""
 

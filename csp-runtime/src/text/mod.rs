@@ -82,4 +82,7 @@ mod print;
 
 pub(crate) use parse::parse_policy;
 pub(crate) use print::write_policy;
-pub use print::{Precedence, format_number, precedence, write_expr};
+pub use print::{
+    INFIX, Precedence, PrecedenceTable, format_number, is_scientific, operand, precedence,
+    shortest, write_expr, writes_bias,
+};

@@ -6,10 +6,13 @@ hand from the repository root:
 
 1. Builds `cargo bench -p csp-train --bench step` once (release, `--no-run`) and copies the
    bench binary, so a rebuild by someone else mid-run cannot mix versions; writes the paper
-   settings of both cases with `csp-train show-config --setting paper` for the PyTorch side.
+   settings of the cases with `csp-train show-config` for the PyTorch side
+   (`--setting cpu` for the CPU-setting cases).
 2. Runs rounds; each round runs, for 1 and then 2 threads, the bench's child exactly as
    `cargo bench` does (`RAYON_NUM_THREADS=n CANDLE_NUM_THREADS=1 step --child`) and
-   `torch_step.py time --threads n` (both variants), alternating which goes first, so every
+   `torch_step.py time --threads n` (both variants), on the chosen cases only (`--cases`,
+   default all: the two paper-size cases and CSP at the CPU setting on cart-pole, lunar
+   lander and hopper), alternating which goes first, so every
    number of a round was taken under the same load.
 3. Prints per-round medians and the table: the median over rounds of each side's per-round
    median, and the median over rounds of the per-round ratio PyTorch / ours (> 1: ours faster).
@@ -29,8 +32,15 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.abspath(os.path.join(HERE, "..", "..", ".."))
-CASES = {"cartpole": ("cart-pole, paper sizes", "cartpole-fl-ood"),
-         "hopper": ("hopper, paper sizes", "hopper-params")}
+# case: (the bench's case name, family, setting); the CPU-setting cases are CSP's.
+ALL_CASES = {
+    "cartpole": ("cart-pole, paper sizes", "cartpole-fl-ood", "paper"),
+    "hopper": ("hopper, paper sizes", "hopper-params", "paper"),
+    "cartpole-cpu": ("cartpole-fl-ood, CPU setting, CSP", "cartpole-fl-ood", "cpu"),
+    "lunarlander-cpu": ("lunarlander-params, CPU setting, CSP", "lunarlander-params", "cpu"),
+    "hopper-cpu": ("hopper-params, CPU setting, CSP", "hopper-params", "cpu"),
+}
+CASES = dict(ALL_CASES)
 RUST_LINE = re.compile(r"^\s+(.+?): ([\d.]+) ms per gradient step")
 
 
@@ -68,8 +78,8 @@ def build(workdir):
 
 
 def write_configs(cli, workdir):
-    for case, (_, family) in CASES.items():
-        text = run([cli, "show-config", "--env", family, "--setting", "paper"], what="csp-train show-config")
+    for case, (_, family, setting) in CASES.items():
+        text = run([cli, "show-config", "--env", family, "--setting", setting], what="csp-train show-config")
         with open(os.path.join(workdir, f"{case}.toml"), "w") as f:
             f.write(text)
 
@@ -79,7 +89,8 @@ def load():
 
 
 def rust_round(bench, threads, steps):
-    env = dict(os.environ, RAYON_NUM_THREADS=str(threads), CANDLE_NUM_THREADS="1", CSP_BENCH_STEPS=str(steps))
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads), CANDLE_NUM_THREADS="1", CSP_BENCH_STEPS=str(steps),
+               CSP_BENCH_CASES="|".join(label for label, _, _ in CASES.values()))
     before = load()
     out = run([bench, "--child"], env=env, what=f"bench child ({threads} threads)")
     found = {}
@@ -88,11 +99,10 @@ def rust_round(bench, threads, steps):
         if m:
             found[m.group(1)] = float(m.group(2))
     res = {}
-    for case, (label, _) in CASES.items():
+    for case, (label, _, _) in CASES.items():
         if label not in found:
             sys.exit(f"bench output has no line `{label}: ... ms per gradient step`:\n{out}")
         res[case] = found[label]
-    res["cpu_setting"] = found.get("cart-pole, CPU setting")
     return res, before, out
 
 
@@ -101,7 +111,7 @@ def torch_round(python, threads, steps, warmup, workdir):
     path = os.path.join(workdir, f"torch-{threads}.json")
     before = load()
     out = run([python, os.path.join(HERE, "torch_step.py"), "time", "--threads", str(threads),
-               "--steps", str(steps), "--warmup", str(warmup), "--config-dir", workdir, "--json", path],
+               "--case", ",".join(CASES), "--steps", str(steps), "--warmup", str(warmup), "--config-dir", workdir, "--json", path],
               env=env, what=f"torch_step.py time ({threads} threads)")
     with open(path) as f:
         data = json.load(f)
@@ -119,8 +129,15 @@ def main():
     ap.add_argument("--warmup", type=int, default=3, help="PyTorch warm-up steps (the bench uses 3)")
     ap.add_argument("--threads", default="1,2", help="thread counts (default 1,2)")
     ap.add_argument("--python", default=sys.executable, help="Python with torch (default: this one)")
+    ap.add_argument("--cases", default=",".join(ALL_CASES),
+                    help="comma-separated cases (default all: " + ", ".join(ALL_CASES) + ")")
     ap.add_argument("--json", help="write every number here")
     args = ap.parse_args()
+    unknown = [c for c in args.cases.split(",") if c not in ALL_CASES]
+    if unknown:
+        ap.error(f"--cases: unknown {unknown} (expected some of {', '.join(ALL_CASES)})")
+    CASES.clear()
+    CASES.update({c: ALL_CASES[c] for c in args.cases.split(",")})
     if args.rounds < 1 or args.steps < 1:
         ap.error("--rounds and --steps must be at least 1")
     threads = [int(t) for t in args.threads.split(",")]
@@ -166,12 +183,9 @@ def main():
             for v in ("authors", "efficient"):
                 row[v] = statistics.median(e["torch"][case][v] for e in rs)
                 row[v + "_ratio"] = statistics.median(e["torch"][case][v] / e["rust"][case] for e in rs)
-                cells.append(f"{row[v]:.0f} | {row[v + '_ratio']:.2f}")
+                cells.append(f"{row[v]:.1f} | {row[v + '_ratio']:.2f}")
             table.append(row)
-            print(f"| {case} | {th} | {ours:.0f} | " + " | ".join(cells) + " |")
-    cpu = [e["rust"]["cpu_setting"] for e in rounds if e["rust"]["cpu_setting"]]
-    if cpu:
-        print(f"\n(ours, cart-pole CPU setting, all runs: median {statistics.median(cpu):.1f} ms)")
+            print(f"| {case} | {th} | {ours:.1f} | " + " | ".join(cells) + " |")
     print(f"wall-clock {time.time() - t_start:.0f} s")
     if args.json:
         tmp = args.json + ".tmp"

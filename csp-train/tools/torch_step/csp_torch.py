@@ -190,13 +190,22 @@ class StepConfig:
         return tau, l_e + (1.0 - l_e) * progress * progress
 
 
+# The cases at the CPU setting (csp-train/benches/step.rs' "<family>, CPU setting, CSP"): their
+# observation and action sizes; everything else comes from `csp-train show-config --env FAMILY`.
+CPU_CASES = {"cartpole-cpu": (4, 1), "lunarlander-cpu": (8, 2), "hopper-cpu": (11, 3)}
+
+
 def paper_config(case):
-    """The paper setting of the two bench cases (csp-train/benches/step.rs)."""
+    """The paper setting of the two paper-size bench cases (csp-train/benches/step.rs); for a
+    CPU-setting case (`CPU_CASES`) only its sizes, the rest to be read from its TOML."""
     if case == "cartpole":
         return StepConfig(obs_dim=4, action_dim=1, schedule_iterations=25, l0_target_ratio=0.002)
     if case == "hopper":
         return StepConfig(obs_dim=11, action_dim=3, schedule_iterations=300, l0_target_ratio=0.01)
-    raise SystemExit(f"unknown case {case!r} (expected cartpole or hopper)")
+    if case in CPU_CASES:
+        n, a = CPU_CASES[case]
+        return StepConfig(obs_dim=n, action_dim=a)
+    raise SystemExit(f"unknown case {case!r} (expected cartpole, hopper or one of {sorted(CPU_CASES)})")
 
 
 # ---------------------------------------------------------------------------------------------

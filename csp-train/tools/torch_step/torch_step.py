@@ -38,7 +38,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from authors import AuthorsStep  # noqa: E402
 from csp_torch import (  # noqa: E402
-    StepConfig, architecture_a, draw_noise, init_params, paper_config, random_buffers, sample_batch,
+    CPU_CASES, StepConfig, architecture_a, draw_noise, init_params, paper_config, random_buffers,
+    sample_batch,
 )
 from efficient import EfficientStep  # noqa: E402
 
@@ -48,6 +49,9 @@ ITERATION = 5  # the bench's schedule point (benches/step.rs: schedule::at(5, ..
 
 def config_for(case, config_dir):
     cfg = paper_config(case)
+    if case in CPU_CASES and not config_dir:
+        raise SystemExit(f"case {case}: the CPU setting needs --config-dir with {case}.toml "
+                         "(`csp-train show-config --env FAMILY`)")
     if config_dir:
         path = os.path.join(config_dir, f"{case}.toml")
         cfg = StepConfig.from_toml(path, cfg.obs_dim, cfg.action_dim)
@@ -241,9 +245,12 @@ def main():
                         ("matmul", "PyTorch's product rate")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
-        p.add_argument("--case", default="cartpole,hopper", help="cartpole, hopper or both (default)")
-        p.add_argument("--config-dir", help="directory with <case>.toml from `csp-train show-config "
-                       "--setting paper` (default: the built-in copy of the paper numbers)")
+        p.add_argument("--case", default="cartpole,hopper",
+                       help="comma-separated: cartpole and hopper (paper sizes, the default), "
+                       + ", ".join(CPU_CASES) + " (the CPU setting, needs --config-dir)")
+        p.add_argument("--config-dir", help="directory with <case>.toml from `csp-train show-config` "
+                       "(`--setting paper` for the paper cases; default: the built-in copy of the "
+                       "paper numbers)")
         if name in ("time", "profile"):
             p.add_argument("--variant", default="authors,efficient", help="authors, efficient or both")
         if name == "profile":

@@ -4,7 +4,7 @@
 //!
 //! | file | what |
 //! |---|---|
-//! | `test-task-KK.ctx.json` | the task's context: the evaluation protocol's prior trajectories (`csp_export::context::collect_test_task_context`), with `z` set to the encoder's posterior mean of them |
+//! | `test-task-KK.ctx.json` | the task's context: the evaluation protocol's prior trajectories (`crate::context::collect_test_task_context`), with `z` set to the encoder's posterior mean of them |
 //! | `test-task-KK.json` | the verified policy in csp-runtime's JSON format, exact constants |
 //! | `test-task-KK.rs` | the same as a `no_std` Rust module (f64 and f32), exact constants |
 //! | `test-task-KK.txt` | the readable report, also csp-runtime's text format (fewest digits within 1e-7) |
@@ -20,11 +20,11 @@
 //! ([`write_files`], each file atomically), so a failed export writes nothing and the shipped
 //! files can be compared without writing.
 
+use crate::context::collect_test_task_context;
+use crate::export::{Digits, ExportOptions, Exported, export_task};
+use crate::print::{self, Format, rust::RustOptions};
 use anyhow::{Context, Result};
 use csp_envs::Task;
-use csp_export::context::collect_test_task_context;
-use csp_export::export::{Digits, ExportOptions, Exported, export_task};
-use csp_export::print::{self, Format, rust::RustOptions};
 use csp_train::context::ContextFile;
 use csp_train::model::CspModel;
 use std::path::{Path, PathBuf};
@@ -102,7 +102,7 @@ pub fn test_task_context(
 /// Exports test task `k` from a given context (as `csp-export --task` does with it).
 pub fn export_from_context(model: &CspModel, k: usize, ctx: ContextFile) -> Result<TaskExport> {
     let name = format!("{}.ctx.json", file_stem(k));
-    let input = csp_export::context::task_input(model, &ctx, &name)?;
+    let input = crate::context::task_input(model, &ctx, &name)?;
     // The error's own text, prefixed (as csp-export prints it), not as a chained context:
     // an `ExportError` repeats its source in its message.
     let export = |digits| {
