@@ -72,8 +72,11 @@ def build(workdir):
     local = os.path.join(workdir, "step-bench")
     shutil.copy2(bench, local)
     if not cli:
-        run(["cargo", "build", "--release", "-p", "csp-train"], what="cargo build --release -p csp-train")
+        # Any release build will do for show-config (with or without MuJoCo); building one
+        # here would replace a binary other runs may be using.
         cli = os.path.join(REPO, "target", "release", "csp-train")
+        if not os.path.exists(cli):
+            run(["cargo", "build", "--release", "-p", "csp-train"], what="cargo build --release -p csp-train")
     return local, cli
 
 

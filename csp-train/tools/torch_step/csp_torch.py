@@ -42,17 +42,13 @@ def runtime_ops():
     """`({name: arity}, {CONSTANT: value})` from csp-runtime/src/ops.rs."""
     text = _read("csp-runtime/src/ops.rs")
     consts = {k: float(v) for k, v in re.findall(r"pub const (\w+): f64 = ([-\d.e]+);", text)}
-    m = re.search(r"pub const fn arity\(self\) -> usize \{\s*match self \{(.*?)\n\s*\}", text, re.S)
-    if not m:
-        raise SystemExit("csp-runtime/src/ops.rs: `fn arity` not found (expected a match on Op)")
-    arity = {}
-    for lhs, n in re.findall(r"((?:Op::\w+\s*\|?\s*)+)=>\s*(\d+)", m.group(1)):
-        for name in re.findall(r"Op::(\w+)", lhs):
-            arity[name.lower()] = int(n)
+    # The operator table: `OpInfo { name: "mul", arity: 2, ... }` rows.
+    arity = {name: int(n) for name, n in re.findall(r'name: "(\w+)",\s*arity: (\d+),', text)}
     need = {"MUL_CLAMP", "DIV_MIN_DENOMINATOR", "EXP_MIN", "EXP_MAX", "LOG_MIN"}
     if not need <= consts.keys() or len(arity) < 8:
         raise SystemExit(
-            f"csp-runtime/src/ops.rs: expected constants {sorted(need)} and 8 operator arities, "
+            f"csp-runtime/src/ops.rs: expected constants {sorted(need)} and 8 operator arities "
+            "(the operator table's `name: ..., arity: ...` rows), "
             f"found {sorted(consts)} and {arity}"
         )
     return arity, consts
