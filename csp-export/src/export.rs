@@ -22,6 +22,7 @@ use crate::stats::{self, OpCount};
 use crate::verify::{self, Comparison, VerifyError};
 use csp_envs::{EnvError, Task};
 use csp_runtime::Expr;
+use csp_runtime::arch::SELECT_THRESHOLD;
 use csp_runtime::policy::{Metadata, Policy, output_transform};
 
 /// How constants are printed.
@@ -449,7 +450,7 @@ impl Exported {
         }
         for (i, s) in self.actions.iter().enumerate() {
             f.push(format!(
-                "action {i}: {} of {} paths selected (p > 0.5), {} kept; {} operations \
+                "action {i}: {} of {} paths selected (p > {SELECT_THRESHOLD}), {} kept; {} operations \
                  ({} before simplification)",
                 s.selected.len(),
                 self.n_paths,

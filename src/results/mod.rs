@@ -11,11 +11,12 @@
 //!                the deployed policy) on the test and train tasks, a random policy on the test
 //!                tasks, and for CSP every test task exported and verified (csp-export's
 //!                `export_task`, as `csp-export --all-test-tasks --stats`) -> <run>/summary.json
-//!                and <run>/export/task-NN.{json,rs}
+//!                and <run>/export/task-NN.json
 //!   table.rs     mean and standard deviation over seeds per family -> table.md, table.csv
 //!   curves.rs    metrics.csv test returns against env steps, both methods -> curves/*.png
-//!   policies.rs  one exported CSP policy per family -> policies/ (benches/inference.rs
-//!                compiles the Rust in and loads the JSON into csp-runtime)
+//!   policies.rs  one exported CSP policy per family -> policies/ (the JSON, and the Rust
+//!                printed from it; benches/inference.rs compiles the Rust in and loads the
+//!                JSON into csp-runtime)
 //!   inference.rs the CSV benches/inference.rs writes -> the table's inference columns
 //!   records.rs   each tabulated run without its checkpoints -> runs/<family>/<setting>/
 //!                <policy>/seed<S>/ (read back like runs: the table outlives the run dirs)

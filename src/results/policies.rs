@@ -1,7 +1,8 @@
 //! One exported CSP policy per family for the inference benchmark, under `<out>/policies/`:
 //! `<family>.json` (csp-runtime's format, compiled by the benchmark into `Program<f32>` and
-//! `Program<f64>`), `<family>.rs` (csp-export's generated Rust) and `mod.rs`, the registry
-//! `benches/inference.rs` includes, which compiles every `<family>.rs` in.
+//! `Program<f64>`), `<family>.rs` (csp-export's generated Rust, printed here from the JSON as
+//! `csp-export --policy` prints it) and `mod.rs`, the registry `benches/inference.rs` includes,
+//! which compiles every `<family>.rs` in.
 //!
 //! Which policy: of the family's finished CSP runs under the CPU setting, the lowest seed;
 //! of its verified test-task exports, the one with the median FLOPs per decision (the lower
@@ -9,7 +10,8 @@
 //! smallest. The choice is written into the registry (run, test task, FLOPs).
 
 use super::summary::{RunSummary, export_path};
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, anyhow};
+use csp_export::print::{Format, rust::RustOptions};
 use csp_train::config::{PolicyKind, Setting};
 use csp_train::fsutil::write_atomic;
 use std::fmt::Write;
@@ -70,12 +72,19 @@ pub fn module_name(family: &str) -> String {
 pub fn write(dir: &Path, choices: &[Choice]) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     for c in choices {
-        for ext in ["json", "rs"] {
-            let src = export_path(&c.run, c.test_task, ext);
-            let text = std::fs::read_to_string(&src)
-                .with_context(|| format!("reading {} (the summary lists it)", src.display()))?;
-            write_atomic(&dir.join(format!("{}.{ext}", c.family)), text.as_bytes())?;
-        }
+        let src = export_path(&c.run, c.test_task, "json");
+        let json = std::fs::read_to_string(&src)
+            .with_context(|| format!("reading {} (the summary lists it)", src.display()))?;
+        let policy =
+            csp_runtime::Policy::from_json(&json).map_err(|e| anyhow!("{}: {e}", src.display()))?;
+        let rust = csp_export::reprint::print(
+            &policy,
+            &src.display().to_string(),
+            Format::Rust,
+            RustOptions::default(),
+        );
+        write_atomic(&dir.join(format!("{}.json", c.family)), json.as_bytes())?;
+        write_atomic(&dir.join(format!("{}.rs", c.family)), rust.as_bytes())?;
     }
     let entries = std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))?;
     for entry in entries {

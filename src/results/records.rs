@@ -4,7 +4,8 @@
 //! and their checkpoints tens of megabytes; a record is a few kilobytes.
 //!
 //! A record is a run directory without `checkpoints/`: `config.toml`, `metrics.csv`,
-//! `summary.json` and the verified exports (`export/task-NN.{json,rs}`). runs.rs reads it as a
+//! `summary.json` and the verified exports (`export/task-NN.json`; other formats are printed
+//! from them on demand). runs.rs reads it as a
 //! run whose checkpoint its summary names, and summary.rs uses its summary as it is (a record
 //! cannot be evaluated again). So `csp-results OUT/runs NEW_RUNS --out OUT` tabulates the
 //! recorded runs together with new ones, a live run superseding the record of the same
@@ -22,8 +23,9 @@ pub const RECORDS_DIR: &str = "runs";
 /// The files of a run a record keeps, besides its exports.
 const RECORD_FILES: [&str; 3] = ["config.toml", "metrics.csv", SUMMARY_FILE];
 
-/// Extensions of the exported policies a record keeps (those policies.rs copies).
-const EXPORT_EXTENSIONS: [&str; 2] = ["json", "rs"];
+/// Extensions of the exported policies a record keeps (what policies.rs reads): JSON only,
+/// since generated code is regenerated from it rather than stored.
+const EXPORT_EXTENSIONS: [&str; 1] = ["json"];
 
 /// Where the record of the run `s` summarises goes under `out`.
 pub fn record_dir(out: &Path, s: &RunSummary) -> PathBuf {

@@ -11,8 +11,9 @@
 //!   --all-test-tasks --stats --seed S` does (context from the protocol's prior trajectories,
 //!   pruning, simplification, verification against the network), with the statistics it
 //!   prints: selected paths (`p > 0.5`), kept paths and FLOPs of the final formula per action.
-//!   A refused export is recorded with its reason, not hidden. The verified JSON and Rust of
-//!   each task are written to `export/task-NN.{json,rs}` for the inference benchmark.
+//!   A refused export is recorded with its reason, not hidden. The verified JSON of each task
+//!   is written to `export/task-NN.json` (any other format is printed from it on demand:
+//!   `csp-export --policy export/task-NN.json -o task-NN.rs`).
 //!
 //! * **Context** (every contextual run): the context ablation on the test tasks (own,
 //!   farthest train task's, shuffled and prior z), with its path sets, coefficient spread and
@@ -330,7 +331,7 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
 }
 
 /// Exports every test task of the run (as `csp-export --all-test-tasks`), writing each
-/// verified policy as JSON and Rust under `export/` and removing files of refused tasks.
+/// verified policy as JSON under `export/` and removing files of refused tasks.
 fn export_all(run_dir: &Path, seed: u64) -> Result<Vec<TaskExport>> {
     let model = CspModel::load(run_dir, &Device::Cpu)?;
     let inputs = test_task_inputs(&model, seed)?;
@@ -347,11 +348,15 @@ fn export_all(run_dir: &Path, seed: u64) -> Result<Vec<TaskExport>> {
         let params = serde_json::to_value(&tasks[k])?;
         match export_task(&model, input, &opts) {
             Ok(e) => {
-                for (format, ext) in [(Format::Json, "json"), (Format::Rust, "rs")] {
-                    let text =
-                        print::render(&e.document(), format, RustOptions::default(), &e.obs_latex);
-                    write_atomic(&export_path(run_dir, k, ext), text.as_bytes())?;
-                }
+                let text = print::render(
+                    &e.document(),
+                    Format::Json,
+                    RustOptions::default(),
+                    &e.obs_latex,
+                );
+                write_atomic(&export_path(run_dir, k, "json"), text.as_bytes())?;
+                // A Rust file of an earlier summary would no longer match.
+                let _ = std::fs::remove_file(export_path(run_dir, k, "rs"));
                 out.push(TaskExport {
                     task: k,
                     params,
