@@ -5,7 +5,7 @@
 use csp_envs::check::{Policy, conformance, probe_action};
 use csp_envs::{EnvError, FAMILY_NAMES, family};
 
-/// The spec's train and test task counts (`shared/spec/environments.md`).
+/// The spec's train and test task counts (`docs/environments.md`).
 const TASK_COUNTS: [(&str, usize, usize); 6] = [
     ("cartpole-fl-ood", 40, 10),
     ("lunarlander-params", 40, 10),

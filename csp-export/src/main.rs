@@ -34,6 +34,11 @@ verification passes.
 With --policy FILE an existing policy (csp-runtime's text or JSON format, e.g. one edited by
 hand) is printed in another format instead, with no model: `csp-export --policy p.txt -o p.rs`.
 
+The Rust module (the default format) is the formulas as functions calling the `csp-kernels`
+crate (no_std, no allocation: csp-runtime's operators and float kernels, so the actions are the
+runtime's to the bit); --standalone writes those into the file instead, which then needs only
+`core` and `libm`.
+
 `--format c` (or `-o policy.h`) prints a header-only C99 policy, also valid C++:
 `csp_policy_act(const double *obs, double *action)` and `csp_policy_act_f32` (float), equal to
 csp-runtime's evaluation bit for bit; --c-prefix renames them for a second policy in the same
@@ -51,7 +56,8 @@ failed, or the formula is too large).";
 enum FormatArg {
     /// csp-runtime's JSON policy format
     Json,
-    /// a no_std Rust module (f64 and f32 functions, needs only libm)
+    /// a no_std Rust module (f64 and f32 functions calling the csp-kernels crate; --standalone:
+    /// needs only libm)
     Rust,
     /// LaTeX, one equation per action dimension
     Latex,
@@ -137,6 +143,12 @@ struct Args {
     /// Float types of the Rust functions
     #[arg(long, value_enum, default_value = "both")]
     rust_float: FloatArg,
+
+    /// Rust: write the operators and float kernels into the module (it then needs only `core`
+    /// and `libm`) instead of calling the `csp-kernels` crate (the default: the file is its
+    /// formulas)
+    #[arg(long)]
+    standalone: bool,
 
     /// Prefix of the C header's names: functions NAME_act, NAME_act_f32, NAME_pre_tanh,
     /// NAME_pre_tanh_f32, macros NAME_OBS_DIM, ... upper-cased, include guard NAME_H (with
@@ -294,6 +306,7 @@ fn run(args: &Args) -> Result<(), Failure> {
         rust: RustOptions {
             f64: args.rust_float != FloatArg::F32,
             f32: args.rust_float != FloatArg::F64,
+            standalone: args.standalone,
         },
         c: COptions {
             prefix: args.c_prefix.clone(),

@@ -24,9 +24,11 @@ fn the_benchmarks_generated_rust_is_current() {
     for name in NAMES {
         let source = format!("csp-runtime/benches/policies/{name}.csp");
         let policy = reprint::load(&root.join(&source)).unwrap();
+        // Standalone: the Cortex-M4F image compiles these in with `libm` alone.
         let opts = RustOptions {
             f64: true,
             f32: true,
+            standalone: true,
         };
         let rust = reprint::print(&policy, &source, Format::Rust, opts);
         let target = root.join(format!("csp-runtime/benches/generated/{name}.rs"));

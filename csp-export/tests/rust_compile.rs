@@ -1,8 +1,10 @@
 //! The emitted Rust compiles as a `no_std` module (through `include!` and as a file module,
-//! warnings denied) in a temporary crate depending only on `libm`, and returns csp-runtime's
-//! numbers bit for bit, in f64 and f32, on states where every clamp and guard binds somewhere.
+//! warnings denied) in a temporary crate, and returns csp-runtime's numbers bit for bit, in
+//! f64 and f32, on states where every clamp and guard binds somewhere: in both forms, the
+//! default one in a crate depending only on csp-kernels (this workspace's, by path), the
+//! standalone one in a crate depending only on `libm`.
 //!
-//! The crate is built with `cargo build --offline` (libm is in the local registry cache) into
+//! The crates are built with `cargo build --offline` (libm is in the local registry cache) into
 //! `target/csp-export-rust-check`, shared between runs so only the first one compiles libm.
 
 use csp_export::interval::Interval;
@@ -48,24 +50,50 @@ fn check_dir() -> PathBuf {
 }
 
 #[test]
-fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
+fn emitted_rust_links_csp_kernels_and_matches_the_runtime_bit_for_bit() {
+    compiles_and_matches_the_runtime(false);
+}
+
+#[test]
+fn standalone_rust_needs_only_libm_and_matches_the_runtime_bit_for_bit() {
+    compiles_and_matches_the_runtime(true);
+}
+
+fn compiles_and_matches_the_runtime(standalone: bool) {
     let policies = policies();
     let root = check_dir();
-    let src = root.join("crate/src");
+    let name = if standalone { "standalone" } else { "linked" };
+    let krate = root.join(format!("crate-{name}"));
+    let src = krate.join("src");
     std::fs::create_dir_all(&src).unwrap();
+    let dependency = if standalone {
+        "libm = \"0.2\"".to_string()
+    } else {
+        let kernels = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../csp-kernels");
+        format!(
+            "csp-kernels = {{ path = {:?} }}",
+            kernels.display().to_string()
+        )
+    };
     std::fs::write(
-        root.join("crate/Cargo.toml"),
-        "[package]\nname = \"policy-check\"\nversion = \"0.0.0\"\nedition = \"2024\"\n\
-         publish = false\n\n[dependencies]\nlibm = \"0.2\"\n\n[workspace]\n",
+        krate.join("Cargo.toml"),
+        format!(
+            "[package]\nname = \"policy-check\"\nversion = \"0.0.0\"\nedition = \"2024\"\n\
+             publish = false\n\n[dependencies]\n{dependency}\n\n[workspace]\n"
+        ),
     )
     .unwrap();
+    let opts = RustOptions {
+        standalone,
+        ..RustOptions::default()
+    };
     // The library: no_std, warnings denied, policy 0 as a file module, the others included.
     let mut lib = String::from("#![no_std]\n#![deny(warnings)]\n\npub mod p0;\n");
     let mut main = String::from("use policy_check::*;\n\nfn main() {\n");
     let mut statics = String::new();
     let mut all_states = Vec::new();
     for (k, p) in policies.iter().enumerate() {
-        let code = rust::print(&document(p), RustOptions::default());
+        let code = rust::print(&document(p), opts);
         std::fs::write(src.join(format!("p{k}.rs")), &code).unwrap();
         if k > 0 {
             let _ = writeln!(lib, "pub mod p{k} {{\n    include!(\"p{k}.rs\");\n}}");
@@ -113,8 +141,8 @@ fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
 
     let build = Command::new(env!("CARGO"))
         .args(["build", "--offline", "--quiet", "--manifest-path"])
-        .arg(root.join("crate/Cargo.toml"))
-        .env("CARGO_TARGET_DIR", root.join("target"))
+        .arg(krate.join("Cargo.toml"))
+        .env("CARGO_TARGET_DIR", root.join(format!("target-{name}")))
         .env_remove("RUSTFLAGS")
         // `cargo xtask test` lints the workspace through clippy-driver as it builds; the
         // generated crate is compiled as users compile it.
@@ -127,7 +155,7 @@ fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
         "the emitted Rust does not compile:\n{}",
         String::from_utf8_lossy(&build.stderr)
     );
-    let run = Command::new(root.join("target/debug/policy-check"))
+    let run = Command::new(root.join(format!("target-{name}/debug/policy-check")))
         .output()
         .unwrap();
     assert!(run.status.success());
@@ -179,37 +207,67 @@ fn emitted_rust_compiles_no_std_and_matches_the_runtime_bit_for_bit() {
 }
 
 #[test]
-fn the_module_documents_its_formula_and_needs_only_libm() {
+fn the_module_documents_its_formula_and_names_only_what_it_links() {
     let p = &policies()[0];
-    let code = rust::print(&document(p), RustOptions::default());
-    assert!(
-        code.contains("/// f0 = 0.83 * x - 1.2 * sin(0.4 * theta - 0.1)"),
-        "{code}"
-    );
-    assert!(code.contains("pub fn policy_f32(obs: &[f32; 3]) -> [f32; 2]"));
-    assert!(code.contains("pub fn policy_f64(obs: &[f64; 3]) -> [f64; 2]"));
-    assert!(code.contains("pub const OBS_DIM: usize = 3;"));
-    let paths: Vec<&str> = code
-        .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
-        .filter(|w| w.contains("::"))
-        .collect();
-    assert!(
-        paths.iter().all(|w| w.starts_with("libm::")
-            || w.starts_with("csp_runtime::ops")
-            || w.starts_with("csp_kernels::")
-            || w.starts_with("f64::")
-            || w.starts_with("f32::")
-            || w.starts_with("core::f64::consts::")
-            || w.starts_with("core::f32::consts::")
-            || w.starts_with("clippy::")
-            || w.starts_with("rustfmt::")),
-        "{paths:?}"
-    );
+    for standalone in [false, true] {
+        let opts = RustOptions {
+            standalone,
+            ..RustOptions::default()
+        };
+        let code = rust::print(&document(p), opts);
+        assert!(
+            code.contains("/// f0 = 0.83 * x - 1.2 * sin(0.4 * theta - 0.1)"),
+            "{code}"
+        );
+        assert!(code.contains("pub fn policy_f32(obs: &[f32; 3]) -> [f32; 2]"));
+        assert!(code.contains("pub fn policy_f64(obs: &[f64; 3]) -> [f64; 2]"));
+        assert!(code.contains("pub const OBS_DIM: usize = 3;"));
+        let paths: Vec<&str> = code
+            .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+            .filter(|w| w.contains("::"))
+            .collect();
+        // Linked: csp-kernels and nothing else; standalone: libm and the module it carries.
+        let allowed: &[&str] = if standalone {
+            &[
+                "libm::",
+                "csp_kernels::",
+                "f64::",
+                "f32::",
+                "core::f64::consts::",
+                "core::f32::consts::",
+                "clippy::",
+                "rustfmt::",
+            ]
+        } else {
+            &["csp_kernels::"]
+        };
+        let mentioned = ["csp_runtime::ops"];
+        assert!(
+            paths
+                .iter()
+                .all(|w| allowed.iter().chain(&mentioned).any(|a| w.starts_with(a))),
+            "{paths:?}"
+        );
+        assert_eq!(code.contains("mod csp_kernels"), standalone);
+    }
+    let linked = rust::print(&document(p), RustOptions::default())
+        .lines()
+        .count();
+    let standalone = rust::print(
+        &document(p),
+        RustOptions {
+            standalone: true,
+            ..RustOptions::default()
+        },
+    )
+    .lines()
+    .count();
+    assert!(4 * linked < standalone, "{linked} and {standalone} lines");
     let only64 = rust::print(
         &document(p),
         RustOptions {
-            f64: true,
             f32: false,
+            ..RustOptions::default()
         },
     );
     assert!(!only64.contains("f32"));

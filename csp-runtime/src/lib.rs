@@ -13,10 +13,12 @@
 //! outside input returns a typed error ([`ParseError`] with line and column, [`PolicyError`]
 //! with a JSON path, [`EvalError`]) and never panics; the limits are in [`limits`].
 //!
-//! The crate is `#![no_std]` with `alloc`: it links into a bare-metal controller. Float
-//! functions come from `libm`, never from `std`, except `exp` and `tanh`, which are this
-//! crate's own ([`kernels`]: faster, and as accurate). The `std` feature only adds
-//! `std::error::Error` impls.
+//! The crate is `#![no_std]` with `alloc`: it links into a bare-metal controller. The operators'
+//! arithmetic, the float types and the float kernels are csp-kernels' (no allocation; what
+//! generated Rust policies link), re-exported in [`ops`], [`kernels`] and
+//! [`policy::output_transform`]. Float functions come from `libm`, never from `std`, except
+//! `exp` and `tanh`, which are csp-kernels' own ([`kernels`]: faster, and as accurate). The
+//! `std` feature only adds `std::error::Error` impls.
 #![no_std]
 
 extern crate alloc;
@@ -29,7 +31,8 @@ pub mod compile;
 pub mod error;
 pub mod expr;
 pub mod json;
-pub mod kernels;
+/// csp-kernels' float functions (`exp`, `tanh`, and in `f32` `sin`, `cos`), re-exported.
+pub use csp_kernels::kernels;
 pub mod limits;
 pub mod ops;
 pub mod policy;

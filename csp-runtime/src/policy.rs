@@ -138,21 +138,7 @@ impl Policy {
     }
 }
 
-/// Maps a pre-tanh value to the action interval: `low + (tanh(f) + 1) / 2 * (high - low)`,
-/// computed as `lo + (t + 1) * 0.5 * (hi - lo)` in `T` with `lo`, `hi` the bounds in `T`, then
-/// clamped to `[lo, hi]`: rounding can carry the product past `hi` (`tanh(40)` is 1 and
-/// `-1e6 + 2 * 0.5 * (0.003 + 1e6)` is 0.0030000000260770321), and an action must never leave
-/// its bounds. NaN stays NaN. The bounds `[-1, 1]` are `tanh(f)` itself, which never leaves
-/// them.
-#[inline(always)]
-pub fn output_transform<T: Real>(f: T, low: f64, high: f64) -> T {
-    let t = f.tanh();
-    if low == -1.0 && high == 1.0 {
-        return t;
-    }
-    let (lo, hi) = (T::from_f64(low), T::from_f64(high));
-    crate::ops::clamp(lo + (t + T::ONE) * T::from_f64(0.5) * (hi - lo), lo, hi)
-}
+pub use csp_kernels::output_transform;
 
 impl core::fmt::Display for Policy {
     /// The text format ([`Policy::to_text`]).

@@ -2,7 +2,8 @@
 //!
 //! The control law is the Rust module csp-export generated for one test task
 //! (`../policies/cartpole/test-task-00.rs`, compiled in with `include!`): a few additions,
-//! multiplications and one `sin`, in `f32`, through `libm`. Around it:
+//! multiplications and one `sin`, in `f32`, through csp-kernels (the runtime's arithmetic, no
+//! allocation). Around it:
 //!
 //! - [`controller`]: the part that would ship on a real board: checks the sensor values,
 //!   evaluates the policy, checks and clamps the command;

@@ -39,9 +39,10 @@
 //! (`Program::act_batch` in `f32` took 0.44x of the single-state time per state on the 58-node
 //! bench policy, against 0.73x with the scalar kernels lane by lane).
 //!
-//! The two files `double.rs` and `single.rs` are also emitted verbatim into the Rust source
-//! csp-export writes (inside a module `csp_kernels`, the files its functions use), so a
-//! generated controller computes the runtime's actions bit for bit. Keep them self-contained:
+//! The two files `double.rs` and `single.rs` are also emitted verbatim into the standalone Rust
+//! source csp-export writes (`--standalone`: inside a module `csp_kernels`, the files its
+//! functions use), so a generated controller that links nothing but `libm` computes the
+//! runtime's actions bit for bit. Keep them self-contained:
 //! `core` and `libm` only, no `use`, no links outside the file, no inner doc comments, no
 //! tests.
 
