@@ -28,6 +28,7 @@
 
 use crate::error::EvalError;
 use crate::ops::{self, Real};
+use alloc::sync::Arc;
 use alloc::vec::Vec;
 
 /// A register index.
@@ -150,19 +151,33 @@ pub(crate) enum OutMap<T> {
 }
 
 /// A compiled policy, evaluating in `T` (`f32` or `f64`). Made by [`crate::Policy::compile`].
+///
+/// A program is its plan (the tape, the weights of its sums, the output maps and the register
+/// file's initial contents: observations, constants, temporaries), immutable and shared behind
+/// an `Arc`, and the register files one evaluation writes (its scratch). Evaluating needs
+/// `&mut self` for the scratch alone, so `clone()` is the way to serve another thread or
+/// controller: it shares the plan and copies only the register files (`Program<T>` is `Send`
+/// and `Sync`). (`Arc` needs atomic pointers: every target with `alloc` and a CAS, the
+/// Cortex-M4F's included.)
 #[derive(Clone, Debug)]
 pub struct Program<T: Real> {
-    obs_dim: usize,
-    action_dim: usize,
-    tape: Vec<Instr<T>>,
-    terms: Vec<(T, Reg)>,
-    out_map: Vec<OutMap<T>>,
+    plan: Arc<Plan<T>>,
     /// The register file of single-state evaluation.
     regs: Vec<T>,
     /// The register file of batch evaluation: [`LANES`] states side by side per register.
     lanes: Vec<[T; LANES]>,
     /// The actions of one batch block, per action dimension.
     lane_out: Vec<[T; LANES]>,
+}
+
+/// What a program computes, without the registers it computes in.
+#[derive(Debug)]
+struct Plan<T: Real> {
+    obs_dim: usize,
+    action_dim: usize,
+    tape: Vec<Instr<T>>,
+    terms: Vec<(T, Reg)>,
+    out_map: Vec<OutMap<T>>,
 }
 
 /// States evaluated side by side by the batch methods. Each instruction is dispatched once per
@@ -182,30 +197,37 @@ impl<T: Real> Program<T> {
         check_operands(&tape, &terms, regs.len(), action_dim);
         let lanes = regs.iter().map(|&r| [r; LANES]).collect();
         Self {
-            obs_dim,
-            action_dim,
-            tape,
-            terms,
-            out_map,
+            plan: Arc::new(Plan {
+                obs_dim,
+                action_dim,
+                tape,
+                terms,
+                out_map,
+            }),
             regs,
             lanes,
             lane_out: alloc::vec![[T::ZERO; LANES]; action_dim],
         }
     }
 
+    /// Whether `other` shares this program's plan (a clone of it, or of one of its clones).
+    pub fn shares_plan_with(&self, other: &Program<T>) -> bool {
+        Arc::ptr_eq(&self.plan, &other.plan)
+    }
+
     /// Number of observation values one state has.
     pub fn obs_dim(&self) -> usize {
-        self.obs_dim
+        self.plan.obs_dim
     }
 
     /// Number of action values one state gets.
     pub fn action_dim(&self) -> usize {
-        self.action_dim
+        self.plan.action_dim
     }
 
     /// Number of instructions on the tape (outputs included).
     pub fn n_instructions(&self) -> usize {
-        self.tape.len()
+        self.plan.tape.len()
     }
 
     /// Size of the register file (observations, constants and temporaries).
@@ -241,16 +263,16 @@ impl<T: Real> Program<T> {
     /// [`Program::act`]'s body.
     #[inline(always)]
     fn act_body(&mut self, obs: &[T], action: &mut [T]) {
-        assert_eq!(obs.len(), self.obs_dim, "observation length");
-        assert_eq!(action.len(), self.action_dim, "action length");
-        self.regs[..self.obs_dim].copy_from_slice(obs);
+        assert_eq!(obs.len(), self.plan.obs_dim, "observation length");
+        assert_eq!(action.len(), self.plan.action_dim, "action length");
+        self.regs[..self.plan.obs_dim].copy_from_slice(obs);
         // SAFETY: `new` checked the tape against this register file and `action_dim` actions,
         // and `action` has that length (asserted above).
         unsafe {
             run(
-                &self.tape,
-                &self.terms,
-                &self.out_map,
+                &self.plan.tape,
+                &self.plan.terms,
+                &self.plan.out_map,
                 &mut self.regs,
                 action,
             )
@@ -273,7 +295,7 @@ impl<T: Real> Program<T> {
     /// # Panics
     /// If the slices do not hold the same number of whole rows.
     pub fn act_batch(&mut self, obs: &[T], actions: &mut [T]) {
-        let (n, a) = (self.obs_dim, self.action_dim);
+        let (n, a) = (self.plan.obs_dim, self.plan.action_dim);
         let rows = actions.len() / a;
         assert_eq!(actions.len(), rows * a, "action length");
         assert_eq!(obs.len(), rows * n, "observation length");
@@ -299,7 +321,7 @@ impl<T: Real> Program<T> {
     /// [`Program::act_batch`] over `rows` rows, once the lengths are checked.
     #[inline(always)]
     fn act_batch_body(&mut self, obs: &[T], actions: &mut [T], rows: usize) {
-        let (n, a) = (self.obs_dim, self.action_dim);
+        let (n, a) = (self.plan.obs_dim, self.plan.action_dim);
         for first in (0..rows).step_by(LANES) {
             let k = LANES.min(rows - first);
             for l in 0..k {
@@ -312,9 +334,9 @@ impl<T: Real> Program<T> {
             // `action_dim` actions, the length of `lane_out`.
             unsafe {
                 run(
-                    &self.tape,
-                    &self.terms,
-                    &self.out_map,
+                    &self.plan.tape,
+                    &self.plan.terms,
+                    &self.plan.out_map,
                     &mut self.lanes,
                     &mut self.lane_out,
                 )
@@ -331,34 +353,37 @@ impl<T: Real> Program<T> {
     /// [`Program::act_batch`] with the checks of [`Program::act_checked`], reporting the first
     /// offending row. All observations are checked before any row is evaluated.
     pub fn act_batch_checked(&mut self, obs: &[T], actions: &mut [T]) -> Result<(), EvalError> {
-        let rows = actions.len() / self.action_dim;
-        if actions.len() != rows * self.action_dim {
+        let rows = actions.len() / self.plan.action_dim;
+        if actions.len() != rows * self.plan.action_dim {
             return Err(EvalError::ActionLength {
-                expected: rows * self.action_dim,
+                expected: rows * self.plan.action_dim,
                 found: actions.len(),
             });
         }
         self.check_lengths(obs.len(), actions.len(), rows)?;
         for r in 0..rows {
-            check_finite_obs(&obs[r * self.obs_dim..(r + 1) * self.obs_dim], r)?;
+            check_finite_obs(&obs[r * self.plan.obs_dim..(r + 1) * self.plan.obs_dim], r)?;
         }
         self.act_batch(obs, actions);
         for r in 0..rows {
-            check_finite_actions(&actions[r * self.action_dim..(r + 1) * self.action_dim], r)?;
+            check_finite_actions(
+                &actions[r * self.plan.action_dim..(r + 1) * self.plan.action_dim],
+                r,
+            )?;
         }
         Ok(())
     }
 
     fn check_lengths(&self, obs: usize, action: usize, rows: usize) -> Result<(), EvalError> {
-        if obs != rows * self.obs_dim {
+        if obs != rows * self.plan.obs_dim {
             return Err(EvalError::ObsLength {
-                expected: rows * self.obs_dim,
+                expected: rows * self.plan.obs_dim,
                 found: obs,
             });
         }
-        if action != rows * self.action_dim {
+        if action != rows * self.plan.action_dim {
             return Err(EvalError::ActionLength {
-                expected: rows * self.action_dim,
+                expected: rows * self.plan.action_dim,
                 found: action,
             });
         }

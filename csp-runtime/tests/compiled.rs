@@ -257,3 +257,58 @@ fn outputs_map_to_the_action_bounds() {
     // The regularized operators are the ones of `ops`.
     assert_eq!(ops::div(1.0, 0.005), 0.0);
 }
+
+#[test]
+fn clones_share_the_plan_and_evaluate_on_their_own_threads_with_the_same_bits() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<Program<f32>>();
+    send_sync::<Program<f64>>();
+
+    let p = cartpole();
+    let mut single = p.compile::<f64>().unwrap();
+    let states: Vec<[f64; 2]> = (0..400)
+        .map(|k| {
+            let t = k as f64 * 0.37;
+            [3.0 * t.sin(), 2.0 * (0.7 * t).cos()]
+        })
+        .collect();
+    let want: Vec<f64> = states
+        .iter()
+        .map(|s| {
+            let mut a = [0.0];
+            single.act(s, &mut a);
+            a[0]
+        })
+        .collect();
+    // One program per thread, all sharing one plan; each thread walks the states in its own
+    // order, so their register files are never in the same state at the same time.
+    let results: Vec<Vec<f64>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..4)
+            .map(|t| {
+                let mut prog = single.clone();
+                assert!(prog.shares_plan_with(&single));
+                let states = &states;
+                scope.spawn(move || {
+                    let mut out = vec![0.0; states.len()];
+                    let step = [1, 3, 7, 9][t]; // coprime to 400: a permutation
+                    for i in (0..states.len()).map(|i| (i * step) % states.len()) {
+                        let mut a = [0.0];
+                        prog.act(&states[i], &mut a);
+                        out[i] = a[0];
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for got in results {
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(g, w)| g.to_bits() == w.to_bits())
+        );
+    }
+    let other = p.compile::<f64>().unwrap();
+    assert!(!other.shares_plan_with(&single));
+}
