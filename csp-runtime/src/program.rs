@@ -162,6 +162,9 @@ pub(crate) enum OutMap<T> {
 #[derive(Clone, Debug)]
 pub struct Program<T: Real> {
     plan: Arc<Plan<T>>,
+    /// The plan's sizes, kept beside it: every call checks its slices against them.
+    obs_dim: usize,
+    action_dim: usize,
     /// The register file of single-state evaluation.
     regs: Vec<T>,
     /// The register file of batch evaluation: [`LANES`] states side by side per register.
@@ -173,8 +176,6 @@ pub struct Program<T: Real> {
 /// What a program computes, without the registers it computes in.
 #[derive(Debug)]
 struct Plan<T: Real> {
-    obs_dim: usize,
-    action_dim: usize,
     tape: Vec<Instr<T>>,
     terms: Vec<(T, Reg)>,
     out_map: Vec<OutMap<T>>,
@@ -198,12 +199,12 @@ impl<T: Real> Program<T> {
         let lanes = regs.iter().map(|&r| [r; LANES]).collect();
         Self {
             plan: Arc::new(Plan {
-                obs_dim,
-                action_dim,
                 tape,
                 terms,
                 out_map,
             }),
+            obs_dim,
+            action_dim,
             regs,
             lanes,
             lane_out: alloc::vec![[T::ZERO; LANES]; action_dim],
@@ -217,12 +218,12 @@ impl<T: Real> Program<T> {
 
     /// Number of observation values one state has.
     pub fn obs_dim(&self) -> usize {
-        self.plan.obs_dim
+        self.obs_dim
     }
 
     /// Number of action values one state gets.
     pub fn action_dim(&self) -> usize {
-        self.plan.action_dim
+        self.action_dim
     }
 
     /// Number of instructions on the tape (outputs included).
@@ -263,9 +264,9 @@ impl<T: Real> Program<T> {
     /// [`Program::act`]'s body.
     #[inline(always)]
     fn act_body(&mut self, obs: &[T], action: &mut [T]) {
-        assert_eq!(obs.len(), self.plan.obs_dim, "observation length");
-        assert_eq!(action.len(), self.plan.action_dim, "action length");
-        self.regs[..self.plan.obs_dim].copy_from_slice(obs);
+        assert_eq!(obs.len(), self.obs_dim, "observation length");
+        assert_eq!(action.len(), self.action_dim, "action length");
+        self.regs[..self.obs_dim].copy_from_slice(obs);
         // SAFETY: `new` checked the tape against this register file and `action_dim` actions,
         // and `action` has that length (asserted above).
         unsafe {
@@ -295,7 +296,7 @@ impl<T: Real> Program<T> {
     /// # Panics
     /// If the slices do not hold the same number of whole rows.
     pub fn act_batch(&mut self, obs: &[T], actions: &mut [T]) {
-        let (n, a) = (self.plan.obs_dim, self.plan.action_dim);
+        let (n, a) = (self.obs_dim, self.action_dim);
         let rows = actions.len() / a;
         assert_eq!(actions.len(), rows * a, "action length");
         assert_eq!(obs.len(), rows * n, "observation length");
@@ -321,7 +322,7 @@ impl<T: Real> Program<T> {
     /// [`Program::act_batch`] over `rows` rows, once the lengths are checked.
     #[inline(always)]
     fn act_batch_body(&mut self, obs: &[T], actions: &mut [T], rows: usize) {
-        let (n, a) = (self.plan.obs_dim, self.plan.action_dim);
+        let (n, a) = (self.obs_dim, self.action_dim);
         for first in (0..rows).step_by(LANES) {
             let k = LANES.min(rows - first);
             for l in 0..k {
@@ -353,37 +354,34 @@ impl<T: Real> Program<T> {
     /// [`Program::act_batch`] with the checks of [`Program::act_checked`], reporting the first
     /// offending row. All observations are checked before any row is evaluated.
     pub fn act_batch_checked(&mut self, obs: &[T], actions: &mut [T]) -> Result<(), EvalError> {
-        let rows = actions.len() / self.plan.action_dim;
-        if actions.len() != rows * self.plan.action_dim {
+        let rows = actions.len() / self.action_dim;
+        if actions.len() != rows * self.action_dim {
             return Err(EvalError::ActionLength {
-                expected: rows * self.plan.action_dim,
+                expected: rows * self.action_dim,
                 found: actions.len(),
             });
         }
         self.check_lengths(obs.len(), actions.len(), rows)?;
         for r in 0..rows {
-            check_finite_obs(&obs[r * self.plan.obs_dim..(r + 1) * self.plan.obs_dim], r)?;
+            check_finite_obs(&obs[r * self.obs_dim..(r + 1) * self.obs_dim], r)?;
         }
         self.act_batch(obs, actions);
         for r in 0..rows {
-            check_finite_actions(
-                &actions[r * self.plan.action_dim..(r + 1) * self.plan.action_dim],
-                r,
-            )?;
+            check_finite_actions(&actions[r * self.action_dim..(r + 1) * self.action_dim], r)?;
         }
         Ok(())
     }
 
     fn check_lengths(&self, obs: usize, action: usize, rows: usize) -> Result<(), EvalError> {
-        if obs != rows * self.plan.obs_dim {
+        if obs != rows * self.obs_dim {
             return Err(EvalError::ObsLength {
-                expected: rows * self.plan.obs_dim,
+                expected: rows * self.obs_dim,
                 found: obs,
             });
         }
-        if action != rows * self.plan.action_dim {
+        if action != rows * self.action_dim {
             return Err(EvalError::ActionLength {
-                expected: rows * self.plan.action_dim,
+                expected: rows * self.action_dim,
                 found: action,
             });
         }
