@@ -1,8 +1,13 @@
 //! The task families of csp-envs for Python: [`Env`] is one environment (the Gymnasium
-//! wrapper `csp.make` sits on it, in `python/csp/envs.py`), [`tasks`] a family's seeded task
-//! sets, [`rollout`] a whole episode stepped in Rust (what the tests compare the wrapper with).
+//! wrapper `csp.make` sits on it, in `python/csp/envs.py`), [`VecEnv`] many of one family
+//! stepped together in Rust (under `csp.make_vec`'s native vector environment), [`tasks`] a
+//! family's seeded task sets, [`rollout`] a whole episode stepped in Rust (what the tests
+//! compare the wrapper with).
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, ToPyArray};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+    ToPyArray,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -118,6 +123,148 @@ impl Env {
         let frame = csp_envs::render::Frame::render(&self.lock().env.scene(), width);
         let shape = [frame.height as usize, frame.width as usize, 3];
         Ok(frame.rgb.to_pyarray(py).reshape(shape)?.into_any())
+    }
+}
+
+/// Environments of one family, one per task, stepped together: one call per step for all of
+/// them, no Python per environment. Environments that ended in the previous step are reset
+/// instead of stepped (Gymnasium's next-step autoreset), each with the seed the caller gives.
+#[pyclass(module = "csp")]
+pub struct VecEnv(Mutex<VecStepper>);
+
+struct VecStepper {
+    envs: Vec<Box<dyn csp_envs::Env>>,
+    obs_dim: usize,
+    action_dim: usize,
+    obs: Vec<f64>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+}
+
+impl VecEnv {
+    fn lock(&self) -> std::sync::MutexGuard<'_, VecStepper> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// A 1-D array argument of length `n`, or an error naming it.
+fn row<'a, T: numpy::Element>(
+    name: &str,
+    a: &'a PyReadonlyArray1<'_, T>,
+    n: usize,
+) -> PyResult<&'a [T]> {
+    let s = a.as_slice()?;
+    if s.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "{name}: {} values, expected {n} (one per environment)",
+            s.len()
+        )));
+    }
+    Ok(s)
+}
+
+#[pymethods]
+impl VecEnv {
+    /// One environment of `family` per task (JSON objects of parameters).
+    #[new]
+    fn new(family: &str, tasks: Vec<String>) -> PyResult<Self> {
+        if tasks.is_empty() {
+            return Err(PyValueError::new_err("tasks: at least one task is needed"));
+        }
+        let fam = csp_envs::family(family).map_err(env_error)?;
+        let mut envs = Vec::with_capacity(tasks.len());
+        for t in &tasks {
+            let mut env = fam.make_env().map_err(env_error)?;
+            env.set_task(&parse_task(t)?).map_err(env_error)?;
+            envs.push(env);
+        }
+        let spec = fam.spec();
+        let n = envs.len();
+        Ok(Self(Mutex::new(VecStepper {
+            envs,
+            obs_dim: spec.obs_dim,
+            action_dim: spec.action_dim,
+            obs: vec![0.0; n * spec.obs_dim],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+        })))
+    }
+
+    /// Number of environments.
+    fn __len__(&self) -> usize {
+        self.lock().envs.len()
+    }
+
+    /// Resets environment `i` with `seeds[i]`; returns the `(N, obs_dim)` observations.
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: PyReadonlyArray1<'py, u64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let mut s = self.lock();
+        let VecStepper {
+            envs, obs, obs_dim, ..
+        } = &mut *s;
+        let seeds = row("seeds", &seeds, envs.len())?;
+        for ((env, o), &seed) in envs.iter_mut().zip(obs.chunks_mut(*obs_dim)).zip(seeds) {
+            env.reset(seed, o);
+        }
+        Ok(obs.to_pyarray(py).reshape([envs.len(), *obs_dim])?)
+    }
+
+    /// One step of every environment: row `i` of `actions` (`(N, action_dim)`) steps
+    /// environment `i`, except where `reset[i]` is set: that one is reset with `seeds[i]`
+    /// instead (reward 0, neither flag). Returns `(observations, rewards, terminated,
+    /// truncated)` as arrays.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+        reset: PyReadonlyArray1<'py, bool>,
+        seeds: PyReadonlyArray1<'py, u64>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        let mut s = self.lock();
+        let st = &mut *s;
+        let n = st.envs.len();
+        let (d, a) = (st.obs_dim, st.action_dim);
+        if actions.shape() != [n, a] {
+            return Err(PyValueError::new_err(format!(
+                "actions of shape {:?}, expected ({n}, {a})",
+                actions.shape()
+            )));
+        }
+        let acts = actions.as_slice()?;
+        let (reset, seeds) = (row("reset", &reset, n)?, row("seeds", &seeds, n)?);
+        py.detach(|| {
+            for (i, env) in st.envs.iter_mut().enumerate() {
+                let o = &mut st.obs[i * d..(i + 1) * d];
+                if reset[i] {
+                    env.reset(seeds[i], o);
+                    st.rewards[i] = 0.0;
+                    st.terminated[i] = false;
+                    st.truncated[i] = false;
+                } else {
+                    let r = env.step(&acts[i * a..(i + 1) * a], o);
+                    st.rewards[i] = r.reward;
+                    st.terminated[i] = r.terminated;
+                    st.truncated[i] = r.truncated;
+                }
+            }
+        });
+        Ok((
+            st.obs.to_pyarray(py).reshape([n, d])?,
+            st.rewards.to_pyarray(py),
+            st.terminated.to_pyarray(py),
+            st.truncated.to_pyarray(py),
+        ))
     }
 }
 

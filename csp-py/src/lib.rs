@@ -361,6 +361,7 @@ fn constants<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
 fn _csp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Policy>()?;
     m.add_class::<envs::Env>()?;
+    m.add_class::<envs::VecEnv>()?;
     m.add_function(wrap_pyfunction!(envs::tasks, m)?)?;
     m.add_function(wrap_pyfunction!(envs::rollout, m)?)?;
     m.add("FAMILIES", csp_envs::FAMILY_NAMES.to_vec())?;

@@ -5,7 +5,9 @@
    environment for the same family (the ids and action tables of tools/bench_gym.py, which
    compares the Rust environments without Python), both called from Python with NumPy actions,
    episodes reset inside the timed loop.
-2. Policies: `Policy.act` on a batch of states (a shipped cart-pole policy, the benchmark's
+2. Vector environments: microseconds per step of 16 environments, `csp.make_vec`'s native one
+   (stepped in Rust) against Gymnasium's SyncVectorEnv over `csp.make`.
+3. Policies: `Policy.act` on a batch of states (a shipped cart-pole policy, the benchmark's
    Hopper policy) against PEARL's actor MLP, (obs + 5 latent) -> 300 -> 300 -> 300 -> 2A with
    ReLU, in NumPy float32 and (when it is installed) in PyTorch float32 under
    `torch.inference_mode()`, both on the same batch and on one thread, as `act` runs.
@@ -68,6 +70,35 @@ def bench_envs(args):
             c.append(us_per_step(ours, ours_table, steps))
         g, c = statistics.median(g), statistics.median(c)
         print(f"| {family} ({gym_id}) | {g:.2f} | {c:.2f} | {g / c:.2f} |")
+
+
+def bench_vector(args):
+    """Microseconds per step of 16 environments: csp's native vector environment against
+    Gymnasium's SyncVectorEnv over `csp.make`, the same tasks and actions."""
+    print()
+    print("| family | SyncVectorEnv of csp.make, 16 envs (us/step) | native (us/step) | sync / native |")
+    print("|---|---|---|---|")
+    for family in ("cartpole-fl-ood", "hopper-params"):
+        try:
+            tasks = csp.tasks(family, "train", seed=0)[:16]
+            envs = {m: csp.make_vec(family, tasks, vectorization_mode=m) for m in ("sync", "native")}
+        except Exception as e:  # a family whose library is missing
+            print(f"| {family} | not available ({type(e).__name__}) | | |")
+            continue
+        rng = np.random.default_rng(0)
+        acts = rng.uniform(-1, 1, (64,) + envs["native"].action_space.shape)
+        times = {m: [] for m in envs}
+        for env in envs.values():
+            env.reset(seed=0)
+        for _ in range(args.rounds):
+            for m, env in envs.items():
+                steps, start = 0, time.perf_counter()
+                while time.perf_counter() - start < args.round_ms / 1e3:
+                    env.step(acts[steps % 64])
+                    steps += 1
+                times[m].append((time.perf_counter() - start) * 1e6 / steps)
+        sync, native = (statistics.median(times[m]) for m in ("sync", "native"))
+        print(f"| {family} | {sync:.1f} | {native:.1f} | {sync / native:.1f} |")
 
 
 def pearl_actor(obs_dim, action_dim, rng):
@@ -164,6 +195,7 @@ def main():
     p.add_argument("--round-ms", type=float, default=300.0)
     args = p.parse_args()
     bench_envs(args)
+    bench_vector(args)
     bench_policies(args)
 
 

@@ -22,7 +22,7 @@ __all__ = ["Policy", "PolicyError", "export", "ExportError", "OPERATOR_CONSTANTS
 
 def __getattr__(name):
     # The environments need gymnasium, an optional dependency: imported on first use.
-    if name in ("make", "make_vec", "tasks", "CspEnv"):
+    if name in ("make", "make_vec", "tasks", "CspEnv", "CspVectorEnv"):
         from . import envs
 
         return getattr(envs, name)
