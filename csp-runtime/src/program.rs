@@ -391,8 +391,8 @@ impl<T: Real> Program<T> {
 
 /// Whether the evaluation methods can run their AVX copies: this x86-64 CPU has AVX (the
 /// `std` feature's runtime detection, cached after the first call). The copies are the same
-/// code compiled for AVX (which includes SSE4.1 and the VEX encoding): on the AMD VM of
-/// 2026-12-19 the 58-node `f32` program took 0.85x the time per state and its batches 0.84x
+/// code compiled for AVX (which includes SSE4.1 and the VEX encoding): on an AMD EPYC VM the
+/// 58-node `f32` program took 0.85x the time per state and its batches 0.84x
 /// (SSE4.1 alone gave about half of that). The same IEEE operations, so the same bits: no FMA
 /// is enabled, and the tests compare them with the tree evaluator, which is compiled without
 /// AVX. Without `std`, build for the CPU instead (`-C target-cpu=native` or

@@ -8,7 +8,7 @@
 //! took 253 ms on one thread where mimalloc takes about 215 ms, and mimalloc's own purging of
 //! freed pages (after a delay) still cost some 30,000 page faults per bench run, gone with
 //! [`keep_freed_memory`]. Measured with `tools/torch_step/compare.py` (medians of rounds) and
-//! `perf stat -e page-faults` on the step bench, 2026-12-18.
+//! `perf stat -e page-faults` on the step bench.
 //!
 //! A library cannot choose the allocator for the binaries that link it, so each binary
 //! declares it (two lines) and calls [`keep_freed_memory`] first thing in `main`:

@@ -6,7 +6,7 @@
 //! `sign` then `*`). On the paper sizes these tensors are 3 MB. Here the product's output,
 //! which nothing else holds yet, is overwritten in place in one pass. `cargo bench -p
 //! csp-train --bench fused` times one paper-size layer (2560 x 300) both ways: on the project's
-//! 2-core machine (2026-12-19) the fused forward was 1.16x and the fused backward 1.08x
+//! 2-core machine the fused forward was 1.16x and the fused backward 1.08x
 //! faster with 2 threads (5.67 against 4.90 ms, 6.11 against 5.64 ms), 1.05x and 1.03x with 1.
 //!
 //! Each fused step computes, element by element, exactly candle's operations (`(y + b).max(0)`;

@@ -43,8 +43,7 @@ fn redo<const N: usize>(
 /// `$body(x, x)` for each lane `x` where `$fast(x)` holds, and `$scalar(x)` for the others,
 /// afterwards ([`redo`]); `$body(0, x)` is computed and discarded there, so the loop has no
 /// branch. An array of the calling function's `N` lanes. A macro rather than a function taking
-/// closures: through a function, the batch of the 205-node policy ran some 5 % slower (A/B,
-/// 2026-12-19).
+/// closures: through a function, the batch of the 205-node policy ran some 5 % slower (A/B).
 macro_rules! body_or_scalar {
     ($x:expr, $fast:expr, $body:expr, $scalar:expr) => {{
         let x = $x;
