@@ -211,7 +211,7 @@ impl VecEnv {
         for ((env, o), &seed) in envs.iter_mut().zip(obs.chunks_mut(*obs_dim)).zip(seeds) {
             env.reset(seed, o);
         }
-        Ok(obs.to_pyarray(py).reshape([envs.len(), *obs_dim])?)
+        obs.to_pyarray(py).reshape([envs.len(), *obs_dim])
     }
 
     /// One step of every environment: row `i` of `actions` (`(N, action_dim)`) steps
