@@ -24,12 +24,9 @@ fn the_benchmarks_generated_rust_is_current() {
     for name in NAMES {
         let source = format!("csp-runtime/benches/policies/{name}.csp");
         let policy = reprint::load(&root.join(&source)).unwrap();
-        // Standalone: the Cortex-M4F image compiles these in with `libm` alone.
-        let opts = RustOptions {
-            f64: true,
-            f32: true,
-            standalone: true,
-        };
+        // The default form, calling csp-kernels (a dependency of csp-runtime, whose benches and
+        // Cortex-M4F image compile these in).
+        let opts = RustOptions::default();
         let rust = reprint::print(&policy, &source, Format::Rust, opts);
         let target = root.join(format!("csp-runtime/benches/generated/{name}.rs"));
         let current = std::fs::read_to_string(&target).unwrap_or_default();
