@@ -1,4 +1,4 @@
-//! Lets the root package's binaries (`csp-results --features mujoco`) and tests find the MuJoCo
+//! Lets the root package's binary (`csp-quickstart --features mujoco`) and tests find the MuJoCo
 //! library when run directly (see `build-support/mujoco_rpath.rs`).
 
 include!("build-support/mujoco_rpath.rs");

@@ -1,6 +1,6 @@
 // Shared by the build scripts of every crate whose tests, examples or binaries link MuJoCo
-// (csp-envs, csp-train, csp-export, the root package), through `include!`: one definition of the
-// rpath rule.
+// (csp-envs, csp-train, csp-export, csp-results, the root package), through `include!`: one
+// definition of the rpath rule.
 //
 // With the `mujoco` feature, `mujoco-rs` links `libmujoco.so` from `MUJOCO_DYNAMIC_LINK_DIR`
 // (`.cargo/config.toml` points it at `target/mujoco/lib`, filled by `cargo xtask mujoco`).

@@ -18,7 +18,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use csp_export::tasks::{self, TaskExport};
 use csp_runtime::Expr;
-use csp_train::model::CspModel;
+use csp_train::inference::model::CspModel;
 use std::path::PathBuf;
 
 /// Prints the exported formulas of every test task of a model, side by side.

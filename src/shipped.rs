@@ -19,11 +19,11 @@
 use anyhow::{Context, Result, bail};
 use csp_export::tasks::{self, TaskExport};
 use csp_train::checkpoint::model_file;
-use csp_train::model::CspModel;
-use csp_train::params::HostTensors;
+use csp_train::inference::model::CspModel;
+use csp_train::nets::params::HostTensors;
 use std::path::{Path, PathBuf};
 
-/// Parameter-name prefixes of the networks inference uses (csp-train's `LoadedPolicy` loads
+/// Parameter-name prefixes of the networks inference uses (csp-train's `TrainedPolicy` loads
 /// exactly these); [`ship_model`] checks the result loads and generates the same parameters.
 pub const INFERENCE_PREFIXES: [&str; 2] = ["encoder.", "actor."];
 

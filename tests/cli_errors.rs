@@ -289,7 +289,7 @@ fn csp_quickstart_refuses_another_run_and_bad_counts() {
     let d = dir.path();
     let other = d.join("other");
     std::fs::create_dir(&other).unwrap();
-    let mut cfg = csp_train::trainer::cpu_config("cartpole-fl-ood").unwrap();
+    let mut cfg = csp_train::run::trainer::cpu_config("cartpole-fl-ood").unwrap();
     cfg.seed = 5;
     std::fs::write(other.join("config.toml"), cfg.to_toml().unwrap()).unwrap();
     let out = run(&exe, &["--out", "other"], d);

@@ -43,7 +43,7 @@ fn collect_context_then_export_from_another_directory() {
     let abs = std::fs::canonicalize(work.join("runs/cp")).unwrap();
     assert_eq!(ctx["run"], abs.display().to_string());
     assert_eq!(ctx["run_relative"], "runs/cp");
-    let digest = csp_train::digest::file_sha256(&abs.join("model.safetensors")).unwrap();
+    let digest = csp_train::support::digest::file_sha256(&abs.join("model.safetensors")).unwrap();
     assert_eq!(ctx["model_sha256"], digest.as_str());
 
     // `csp-export --task ctx.json > policy.rs`, from another directory, with the context

@@ -8,9 +8,9 @@ use csp::closed_loop;
 use csp_export::tasks;
 use csp_runtime::Policy;
 use csp_train::config::{Setting, TrainConfig, family_defaults};
-use csp_train::host::ActMode;
-use csp_train::model::CspModel;
-use csp_train::trainer::Trainer;
+use csp_train::inference::model::CspModel;
+use csp_train::nets::host::ActMode;
+use csp_train::run::trainer::Trainer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -101,8 +101,13 @@ fn a_tiny_run_exports_policies_that_the_runtime_evaluates_like_the_trainer() {
                 worst_network = worst_network.max((got[0] - f.tanh()).abs());
             }
             // The trainer's own rollout from the same reset reaches the same return.
-            let trainer_ep =
-                csp_train::collect::rollout(env.as_mut(), &trainer_policy, seed, &mut rng, |_| {});
+            let trainer_ep = csp_train::rollout::collect::rollout(
+                env.as_mut(),
+                &trainer_policy,
+                seed,
+                &mut rng,
+                |_| {},
+            );
             assert_eq!(
                 trainer_ep.ret,
                 ep.ret,

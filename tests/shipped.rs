@@ -262,7 +262,7 @@ fn numbers_compare_up_to_rounding_and_names_do_not() {
 /// re-saved with it, tensors and other metadata unchanged, when `CSP_RESAVE_MODELS=1` is set.
 #[test]
 fn every_committed_model_carries_its_tensor_digest() {
-    use csp_train::params::{HostTensors, TENSOR_DIGEST_KEY};
+    use csp_train::nets::params::{HostTensors, TENSOR_DIGEST_KEY};
     let mut models = Vec::new();
     for dir in ["examples/models", "results/models"] {
         for entry in std::fs::read_dir(root().join(dir)).unwrap() {

@@ -10,7 +10,7 @@
 #   tools/refresh-run-exports.sh DIR...     # the records under DIR...
 #
 # Then rebuild results/policies/ from the records (it copies one export per family):
-#   cargo run --release --bin csp-results -- results/runs --out results/ --cached-only
+#   cargo run --release -p csp-results -- results/runs --out results/ --cached-only
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -p csp-export --quiet

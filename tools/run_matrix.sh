@@ -8,7 +8,7 @@
 #   tools/run_matrix.sh                                   # every family, both policies, seeds 0 1 2
 #   FAMILIES="cartpole-fl-ood" SEEDS="0" POLICIES="mlp" tools/run_matrix.sh
 #
-# Then: cargo run --release --features mujoco --bin csp-results -- runs/matrix --out results/
+# Then: cargo run --release -p csp-results --features mujoco -- runs/matrix --out results/
 # (The MuJoCo families need the library: the script runs `cargo xtask mujoco` first.)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,6 +1,6 @@
 //! From a context file (or a test task of the run) to the [`TaskInput`] of the pipeline.
 //!
-//! The context file is csp-train's `ContextFile` (`csp_train::context`), read and validated by
+//! The context file is csp-train's `ContextFile` (`csp_train::inference::context`), read and validated by
 //! csp-train's own loader. Here: which model it belongs to ([`resolve_model`], unless `--model`
 //! overrides), that it fits that model (family, sizes), and z (the context's own, else the
 //! encoder's posterior mean of its transitions).
@@ -9,8 +9,8 @@ use crate::export::TaskInput;
 use anyhow::{Context, Result, bail};
 use csp_train::CspModel;
 use csp_train::checkpoint::model_file;
-use csp_train::context::{ContextFile, collect_context};
-use csp_train::digest::file_sha256;
+use csp_train::inference::context::{ContextFile, collect_context};
+use csp_train::support::digest::file_sha256;
 use std::path::{Path, PathBuf};
 
 /// The model a context names, and how it was found.

@@ -12,7 +12,7 @@ use csp_export::stats::{self, TaskStats};
 use csp_export::verify::DEFAULT_TOLERANCE;
 use csp_export::{context, reprint};
 use csp_train::CspModel;
-use csp_train::fsutil::write_atomic_in_existing_dir as write_atomic;
+use csp_train::support::fsutil::write_atomic_in_existing_dir as write_atomic;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

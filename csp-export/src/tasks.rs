@@ -25,8 +25,8 @@ use crate::export::{Digits, ExportOptions, Exported, export_task};
 use crate::print::{self, Format, rust::RustOptions};
 use anyhow::{Context, Result};
 use csp_envs::Task;
-use csp_train::context::ContextFile;
-use csp_train::model::CspModel;
+use csp_train::inference::context::ContextFile;
+use csp_train::inference::model::CspModel;
 use std::path::{Path, PathBuf};
 
 /// The policy formats written per task, with the digits csp-export uses for each by default.
@@ -149,7 +149,7 @@ pub fn write_files(dir: &Path, exports: &[TaskExport]) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     for (name, text) in exports.iter().flat_map(|e| &e.files) {
         let path = dir.join(name);
-        csp_train::fsutil::write_atomic(&path, text.as_bytes())?;
+        csp_train::support::fsutil::write_atomic(&path, text.as_bytes())?;
         written.push(path);
     }
     Ok(written)

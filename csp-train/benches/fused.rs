@@ -6,8 +6,8 @@
 //!
 //! * One hidden layer of a paper-size critic on a meta-batch (10 x 256 = 2560 rows, 300
 //!   wide): forward `relu(x W + b)` and backward `(g W^T) * sign(x)`, each written with
-//!   candle's operators and with [`csp_train::fused`] (results equal to the bit).
-//! * The symbolic network's forward and backward pass (`csp_train::symbolic::kernel`) at the
+//!   candle's operators and with [`csp_train::nets::fused`] (results equal to the bit).
+//! * The symbolic network's forward and backward pass (`csp_train::nets::symbolic::kernel`) at the
 //!   CPU setting's actor-loss sizes of lunar lander (architecture A, 8 inputs, 2 mask samples
 //!   x 10 tasks x 2 actions) and Half-Cheetah-vel (architecture B, 20 inputs, 2 x 16 x 6), 128
 //!   states per task: the weight gradient of `sum(f * r) + penalty`, through autograd and
@@ -21,13 +21,14 @@
 use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use csp_runtime::SymbolicArch;
-use csp_train::fused::{bias_relu, relu_grad};
-use csp_train::symbolic::network::SymbolicNet;
+use csp_train::nets::fused::{bias_relu, relu_grad};
+use csp_train::nets::symbolic::network::SymbolicNet;
 use std::time::Instant;
 
-/// The allocator of the `csp-train` binary (`csp_train::allocator`).
+/// The allocator of the `csp-train` binary (`csp_train::support::allocator`).
 #[global_allocator]
-static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Allocator;
+static ALLOCATOR: csp_train::support::allocator::Allocator =
+    csp_train::support::allocator::Allocator;
 
 const ROWS: usize = 2560;
 const WIDTH: usize = 300;
@@ -49,7 +50,7 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn main() -> Result<()> {
-    csp_train::allocator::keep_freed_memory();
+    csp_train::support::allocator::keep_freed_memory();
     if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
         // SAFETY: first thing in `main`, before any thread exists.
         unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };

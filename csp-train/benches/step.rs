@@ -19,22 +19,23 @@
 use anyhow::Result;
 use candle_core::{Device, Tensor};
 use csp_envs::EnvSpec;
-use csp_train::actor::Actor;
-use csp_train::agent::Agent;
-use csp_train::collect::{TaskBuffers, ZSource, collect};
 use csp_train::config::{PolicyKind, Setting, TrainConfig, family_defaults};
-use csp_train::noise::Noise;
-use csp_train::phase_times::PhaseTimes;
-use csp_train::sac::{StepBatch, StepParams};
-use csp_train::schedule;
+use csp_train::nets::actor::Actor;
+use csp_train::nets::noise::Noise;
+use csp_train::rollout::collect::{TaskBuffers, ZSource, collect};
+use csp_train::sac::learner::Learner;
+use csp_train::sac::phase_times::PhaseTimes;
+use csp_train::sac::schedule;
+use csp_train::sac::step::{StepBatch, StepParams};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
 /// The allocator of the `csp-train` binary, so the bench times what runs
-/// (`csp_train::allocator`).
+/// (`csp_train::support::allocator`).
 #[global_allocator]
-static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Allocator;
+static ALLOCATOR: csp_train::support::allocator::Allocator =
+    csp_train::support::allocator::Allocator;
 
 /// PyTorch ms per step (1 thread, 2 threads), spec section 10.
 const TORCH_CARTPOLE: (f64, f64) = (282.0, 212.0);
@@ -62,16 +63,16 @@ fn bench_steps(
 ) -> Result<(f64, PhaseTimes, Flops)> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut agent = Agent::new(
+    let mut learner = Learner::new(
         cfg,
         &EnvSpec::unbounded("bench", obs, act),
         &no_tasks(),
         &dev,
         &mut rng,
     )?;
-    let flops = step_flops(cfg, &agent, obs, act);
+    let flops = step_flops(cfg, &learner, obs, act);
     let buffers = TaskBuffers::random(cfg.meta_batch.max(10), obs, act, 1000, &mut rng);
-    let layout = agent.model.encoder.as_ref().map(|e| e.layout());
+    let layout = learner.policy.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(cfg);
     let sched = schedule::at(
         5,
@@ -92,19 +93,19 @@ fn bench_steps(
             &dev,
         )?;
         if k == 3 {
-            agent.timer = Some(PhaseTimes::default());
+            learner.timer = Some(PhaseTimes::default());
         }
         let t0 = Instant::now();
         let mut noise = Noise {
             rng: &mut noise_rng,
             device: &dev,
         };
-        agent.train_step(&batch, &params, sched, &mut noise)?;
+        learner.train_step(&batch, &params, sched, &mut noise)?;
         if k >= 3 {
             times.push(t0.elapsed().as_secs_f64() * 1000.0);
         }
     }
-    let profile = agent.timer.take().unwrap_or_default();
+    let profile = learner.timer.take().unwrap_or_default();
     Ok((median(&mut times), profile, flops))
 }
 
@@ -154,7 +155,7 @@ fn widths(input: usize, hidden: &[usize], output: usize) -> Vec<usize> {
 /// the square root, the update).
 const ADAM_OPS: f64 = 12.0;
 
-fn step_flops(cfg: &TrainConfig, agent: &Agent, obs: usize, act: usize) -> Flops {
+fn step_flops(cfg: &TrainConfig, learner: &Learner, obs: usize, act: usize) -> Flops {
     let (t, b, c) = (cfg.meta_batch, cfg.batch_size, cfg.context_size);
     let l = cfg.latent_dim;
     let rows = t * b;
@@ -164,7 +165,7 @@ fn step_flops(cfg: &TrainConfig, agent: &Agent, obs: usize, act: usize) -> Flops
     // The actor's forward FLOPs on `rows` states with `samples` masks per task, and its
     // parameter count.
     let (actor_forward, samples, actor_params): (Box<dyn Fn(usize) -> f64>, usize, usize) =
-        match &agent.model.actor {
+        match &learner.policy.actor {
             Actor::Symbolic(sym) => {
                 let arch = sym.net.arch();
                 let (nw, nb) = (arch.n_weights(), arch.n_biases());
@@ -205,7 +206,7 @@ fn step_flops(cfg: &TrainConfig, agent: &Agent, obs: usize, act: usize) -> Flops
                 (Box::new(fwd), 1, p)
             }
         };
-    if let Some(enc) = &agent.model.encoder {
+    if let Some(enc) = &learner.policy.encoder {
         let w = widths(enc.layout().width(), &cfg.encoder_hidden, 2 * l);
         let p: usize = w.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
         let fwd = mlp_forward(t * c, &w);
@@ -264,7 +265,7 @@ fn collection_speed(family: &str) -> Result<f64> {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let tasks = fam.sample_tasks(0);
-    let agent = Agent::new(&cfg, &spec, &tasks, &dev, &mut rng)?;
+    let learner = Learner::new(&cfg, &spec, &tasks, &dev, &mut rng)?;
     let mut env = fam.make_env()?;
     env.set_task(&tasks.train[0])?;
     let mut buffers = TaskBuffers::new(1, spec.obs_dim, spec.action_dim, 100_000);
@@ -272,7 +273,7 @@ fn collection_speed(family: &str) -> Result<f64> {
     let mut steps = 0;
     while t0.elapsed().as_secs_f64() < 2.0 {
         let c = collect(
-            &agent.model,
+            &learner.policy,
             env.as_mut(),
             &mut buffers,
             0,
@@ -285,7 +286,7 @@ fn collection_speed(family: &str) -> Result<f64> {
         )?;
         steps += c.steps;
         let c = collect(
-            &agent.model,
+            &learner.policy,
             env.as_mut(),
             &mut buffers,
             0,
@@ -437,7 +438,7 @@ fn child() -> Result<()> {
 }
 
 fn main() -> Result<()> {
-    csp_train::allocator::keep_freed_memory();
+    csp_train::support::allocator::keep_freed_memory();
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "--child") {
         return child();

@@ -22,7 +22,7 @@
 //! `csp-export` read.
 //!
 //! Faults: every safetensors file carries the digest of its tensors, checked on load (see
-//! [`crate::params::TENSOR_DIGEST_KEY`]), so a damaged file is an error naming it rather than a
+//! [`crate::nets::params::TENSOR_DIGEST_KEY`]), so a damaged file is an error naming it rather than a
 //! silently different model. `resume` tries the checkpoints newest first ([`resume_order`]) and
 //! continues from the newest that reads back whole, with a warning for each it skips. A write
 //! killed half-way leaves its temporary directory (`.ckpt-NNNNNN.tmpPID`), which
@@ -41,8 +41,8 @@
 //! measurement. A specific checkpoint can always be named by its directory.
 
 use crate::config::TrainConfig;
-use crate::fsutil::write_atomic;
-use crate::params::HostTensors;
+use crate::nets::params::HostTensors;
+use crate::support::fsutil::write_atomic;
 use anyhow::{Context, Result, bail};
 use csp_envs::TaskSet;
 use rand_chacha::ChaCha8Rng;

@@ -3,17 +3,18 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use csp_train::config::{ConfigOverrides, resolve};
-use csp_train::context::{ContextFile, collect_context};
-use csp_train::evaluate::evaluate_tasks;
-use csp_train::model::{CspModel, LoadedPolicy};
-use csp_train::sweep::{Matrix, MatrixArgs, SlurmOptions, Start};
-use csp_train::trainer::{Trainer, device};
+use csp_train::inference::context::{ContextFile, collect_context};
+use csp_train::inference::model::{CspModel, TrainedPolicy};
+use csp_train::rollout::evaluate::evaluate_tasks;
+use csp_train::run::sweep::{Matrix, MatrixArgs, SlurmOptions, Start};
+use csp_train::run::trainer::{Trainer, device};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 
-/// mimalloc, keeping freed memory: see [`csp_train::allocator`] for why and what it saves.
+/// mimalloc, keeping freed memory: see [`csp_train::support::allocator`] for why and what it saves.
 #[global_allocator]
-static ALLOCATOR: csp_train::allocator::Allocator = csp_train::allocator::Allocator;
+static ALLOCATOR: csp_train::support::allocator::Allocator =
+    csp_train::support::allocator::Allocator;
 
 /// Trains contextual symbolic policies (CSP) with candle.
 ///
@@ -99,7 +100,7 @@ Writes a Slurm job array of the matrix into --out:
                   prints both job ids and writes them to OUT/jobs
 
 The scripts call the binaries by absolute path (this csp-train's directory, or --bin-dir: build
-both with `cargo build --release --features mujoco --bin csp-train --bin csp-results`), and ROOT,
+both with `cargo build --release -p csp-train -p csp-results --features mujoco`), and ROOT,
 RESULTS and the --config file (copied into OUT) by absolute path: the cluster's nodes must
 share the filesystem they are on.";
 
@@ -257,9 +258,9 @@ struct ShowArgs {
 }
 
 fn main() {
-    csp_train::allocator::keep_freed_memory();
+    csp_train::support::allocator::keep_freed_memory();
     // SAFETY: first thing in `main`, before any other thread exists.
-    unsafe { csp_train::threads::set_thread_defaults() };
+    unsafe { csp_train::support::threads::set_thread_defaults() };
     let cli = Cli::parse();
     let result = match cli.command {
         None => train(cli.train),
@@ -329,7 +330,7 @@ fn run(t: &mut Trainer, quiet: bool) -> Result<()> {
 
 fn evaluate(a: EvaluateArgs) -> Result<()> {
     let dev = device(&a.device)?;
-    let p = LoadedPolicy::load(&a.run, &dev)?;
+    let p = TrainedPolicy::load(&a.run, &dev)?;
     let family = csp_envs::family(&p.config.env)?;
     let runs = a.runs.unwrap_or(p.config.eval_runs);
     let sets: Vec<(&str, &Vec<csp_envs::Task>)> = match a.tasks.as_str() {
@@ -340,7 +341,7 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
     if a.context_ablation {
-        let r = csp_train::ablation::context_ablation(
+        let r = csp_train::inference::ablation::context_ablation(
             &p.model,
             family.as_ref(),
             &p.tasks,
@@ -357,10 +358,13 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
         print!("{}", r.report());
         if let Some(path) = &a.plot {
             let title = format!("{}: context ablation", p.config.env);
-            csp_train::plots::ablation_chart(path, &title, &r)?;
+            csp_train::run::plots::ablation_chart(path, &title, &r)?;
         }
         if let Some(path) = a.json {
-            csp_train::fsutil::write_atomic(&path, serde_json::to_string_pretty(&r)?.as_bytes())?;
+            csp_train::support::fsutil::write_atomic(
+                &path,
+                serde_json::to_string_pretty(&r)?.as_bytes(),
+            )?;
         }
         return Ok(());
     }
@@ -390,8 +394,12 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
             s.mean_return, s.mean_kept_paths
         );
         if a.random {
-            let r =
-                csp_train::evaluate::random_policy_return(family.as_ref(), tasks, runs, &mut rng)?;
+            let r = csp_train::rollout::evaluate::random_policy_return(
+                family.as_ref(),
+                tasks,
+                runs,
+                &mut rng,
+            )?;
             println!("  {name} random policy mean return: {r:.2}");
             json.insert(format!("{name}_random"), r.into());
         }
@@ -401,7 +409,10 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
         );
     }
     if let Some(path) = a.json {
-        csp_train::fsutil::write_atomic(&path, serde_json::to_string_pretty(&json)?.as_bytes())?;
+        csp_train::support::fsutil::write_atomic(
+            &path,
+            serde_json::to_string_pretty(&json)?.as_bytes(),
+        )?;
     }
     Ok(())
 }
@@ -461,7 +472,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     "{}\t{}\t{}\t{}\t{}",
                     r.index,
                     r.family,
-                    csp_train::sweep::policy_name(r.policy),
+                    csp_train::run::sweep::policy_name(r.policy),
                     r.seed,
                     r.dir.display()
                 );
@@ -471,12 +482,12 @@ fn sweep(a: SweepArgs) -> Result<()> {
         SweepCommand::Run(a) => {
             let m = Matrix::from_args(&a.matrix)?;
             let r = m.run(a.index)?;
-            let (mut t, start) = csp_train::sweep::train_or_resume(&m, &r)?;
+            let (mut t, start) = csp_train::run::sweep::train_or_resume(&m, &r)?;
             let what = format!(
                 "run {} ({} {} seed {})",
                 r.index,
                 r.family,
-                csp_train::sweep::policy_name(r.policy),
+                csp_train::run::sweep::policy_name(r.policy),
                 r.seed
             );
             match start {
@@ -522,8 +533,8 @@ fn sweep_slurm(a: SweepSlurmArgs) -> Result<()> {
     for b in &bins {
         if !b.is_file() {
             bail!(
-                "{} is missing: build both binaries (cargo build --release --features mujoco \
-                 --bin csp-train --bin csp-results) or name their directory with --bin-dir",
+                "{} is missing: build both binaries (cargo build --release -p csp-train \
+                 -p csp-results --features mujoco) or name their directory with --bin-dir",
                 b.display()
             );
         }
@@ -568,14 +579,14 @@ fn sweep_slurm(a: SweepSlurmArgs) -> Result<()> {
         extra: a.sbatch,
         out: out.clone(),
     };
-    let s = csp_train::sweep::slurm_scripts(&m, &o);
+    let s = csp_train::run::sweep::slurm_scripts(&m, &o);
     for (name, text) in [
         ("sweep.sbatch", &s.sweep),
         ("results.sbatch", &s.results),
         ("submit.sh", &s.submit),
     ] {
         let path = out.join(name);
-        csp_train::fsutil::write_atomic(&path, text.as_bytes())?;
+        csp_train::support::fsutil::write_atomic(&path, text.as_bytes())?;
         use std::os::unix::fs::PermissionsExt;
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755))
             .with_context(|| format!("making {} executable", path.display()))?;

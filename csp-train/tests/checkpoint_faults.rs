@@ -3,8 +3,8 @@
 //! behind is removed when a run starts or resumes.
 
 use csp_train::config::{ConfigOverrides, Setting, family_defaults};
-use csp_train::params::HostTensors;
-use csp_train::trainer::Trainer;
+use csp_train::nets::params::HostTensors;
+use csp_train::run::trainer::Trainer;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -100,7 +100,7 @@ fn resume_falls_back_to_the_newest_intact_checkpoint_for_each_kind_of_damaged_fi
             "{file}: resumed from the older checkpoint"
         );
         assert!(
-            t.agent.ps.to_host("").unwrap() == at_one,
+            t.learner.ps.to_host("").unwrap() == at_one,
             "{file}: the weights are not those of ckpt-000001"
         );
     }

@@ -3,9 +3,9 @@
 //! apart only by the rewards in the context.
 
 use csp_envs::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily, TaskSet};
-use csp_train::ablation::context_ablation;
 use csp_train::config::{ContextSource, Setting, TrainConfig, family_defaults};
-use csp_train::trainer::Trainer;
+use csp_train::inference::ablation::context_ablation;
+use csp_train::run::trainer::Trainer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -124,10 +124,10 @@ fn train(c: TrainConfig, family: SignFamily) -> (tempfile::TempDir, Trainer) {
     (dir, t)
 }
 
-fn ablate(t: &Trainer) -> csp_train::ablation::ContextAblation {
+fn ablate(t: &Trainer) -> csp_train::inference::ablation::ContextAblation {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let family = SignFamily { inert: false };
-    context_ablation(&t.agent.model, &family, t.tasks(), 2, 2, &mut rng).unwrap()
+    context_ablation(&t.learner.policy, &family, t.tasks(), 2, 2, &mut rng).unwrap()
 }
 
 #[test]
@@ -176,7 +176,7 @@ fn the_oracle_context_gives_z_from_the_task_and_trains() {
     let mut c = sign_config();
     c.context = ContextSource::Oracle;
     let (_dir, t) = train(c, SignFamily { inert: false });
-    let model = &t.agent.model;
+    let model = &t.learner.policy;
     assert!(model.encoder.is_none());
     assert_eq!(model.latent_dim, 1);
     assert_eq!(
@@ -202,7 +202,7 @@ fn actor_z_grad_sends_the_actor_loss_into_the_encoder() {
         c.train_steps_per_iteration = 5;
         c.actor_z_grad = actor_z_grad;
         let (_dir, t) = train(c, SignFamily { inert: false });
-        let host = t.agent.ps.to_host("encoder.").unwrap();
+        let host = t.learner.ps.to_host("encoder.").unwrap();
         let names: Vec<String> = host.names().cloned().collect();
         names
             .iter()

@@ -9,13 +9,13 @@
 
 use candle_core::{DType, Device};
 use csp_envs::EnvSpec;
-use csp_train::actor::Actor;
-use csp_train::agent::Agent;
-use csp_train::collect::TaskBuffers;
 use csp_train::config::{Setting, family_defaults};
-use csp_train::noise::Noise;
-use csp_train::sac::{StepBatch, StepParams, StepStats};
-use csp_train::schedule;
+use csp_train::nets::actor::Actor;
+use csp_train::nets::noise::Noise;
+use csp_train::rollout::collect::TaskBuffers;
+use csp_train::sac::learner::Learner;
+use csp_train::sac::schedule;
+use csp_train::sac::step::{StepBatch, StepParams, StepStats};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -34,7 +34,7 @@ fn one_step(
         train: Vec::new(),
         test: Vec::new(),
     };
-    let mut agent = Agent::new(
+    let mut learner = Learner::new(
         &cfg,
         &EnvSpec::unbounded("fused-step", obs, act),
         &tasks,
@@ -43,7 +43,7 @@ fn one_step(
     )
     .unwrap();
     if !fused {
-        let Actor::Symbolic(sym) = &mut agent.model.actor else {
+        let Actor::Symbolic(sym) = &mut learner.policy.actor else {
             panic!("the CPU setting's actor is symbolic");
         };
         sym.net = sym.net.clone().autograd_only();
@@ -55,7 +55,7 @@ fn one_step(
         300,
         &mut ChaCha8Rng::seed_from_u64(1),
     );
-    let layout = agent.model.encoder.as_ref().map(|e| e.layout());
+    let layout = learner.policy.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(&cfg);
     let sched = schedule::at(
         5,
@@ -79,11 +79,11 @@ fn one_step(
             rng: &mut noise_rng,
             device: &dev,
         };
-        agent
+        learner
             .train_step(&batch, &params, sched, &mut noise)
             .unwrap()
     };
-    let params: Vec<(String, Vec<f32>)> = agent
+    let params: Vec<(String, Vec<f32>)> = learner
         .ps
         .iter()
         .map(|(name, v)| {

@@ -3,9 +3,9 @@
 
 use csp_envs::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily, TaskSet};
 use csp_train::config::{PolicyKind, Setting, TrainConfig, family_defaults};
-use csp_train::model::CspModel;
-use csp_train::params::HostTensors;
-use csp_train::trainer::Trainer;
+use csp_train::inference::model::CspModel;
+use csp_train::nets::params::HostTensors;
+use csp_train::run::trainer::Trainer;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -114,7 +114,7 @@ fn timeless(t: &Trainer) -> Vec<Vec<Option<f64>>> {
         .rows
         .iter()
         .map(|r| {
-            csp_train::metrics::COLUMNS
+            csp_train::run::metrics::COLUMNS
                 .iter()
                 .zip(&r.values)
                 .filter(|(c, _)| !skip.contains(c))
@@ -125,7 +125,7 @@ fn timeless(t: &Trainer) -> Vec<Vec<Option<f64>>> {
 }
 
 fn params(t: &Trainer) -> HostTensors {
-    t.agent.ps.to_host("").unwrap()
+    t.learner.ps.to_host("").unwrap()
 }
 
 #[test]

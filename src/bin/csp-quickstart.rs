@@ -12,9 +12,9 @@ use csp_export::tasks::{self, TaskExport};
 use csp_runtime::Policy;
 use csp_train::checkpoint::BestModel;
 use csp_train::config::{ConfigOverrides, PolicyKind, Setting, TrainConfig};
-use csp_train::evaluate::evaluate_tasks;
-use csp_train::model::CspModel;
-use csp_train::trainer::{RunSummary, Trainer, cpu_config};
+use csp_train::inference::model::CspModel;
+use csp_train::rollout::evaluate::evaluate_tasks;
+use csp_train::run::trainer::{RunSummary, Trainer, cpu_config};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 
@@ -73,7 +73,7 @@ struct Args {
 
 fn main() {
     // SAFETY: first thing in `main`, before any other thread exists.
-    unsafe { csp_train::threads::set_thread_defaults() };
+    unsafe { csp_train::support::threads::set_thread_defaults() };
     let args = Args::parse();
     if let Err(e) = run(&args) {
         eprintln!(
@@ -154,7 +154,7 @@ fn run(args: &Args) -> Result<()> {
     };
     report.print();
     let json = report.json();
-    csp_train::fsutil::write_atomic(
+    csp_train::support::fsutil::write_atomic(
         &args.out.join("quickstart.json"),
         serde_json::to_string_pretty(&json)?.as_bytes(),
     )?;

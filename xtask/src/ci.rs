@@ -24,7 +24,7 @@ use std::time::Instant;
 const BARE_METAL_TARGET: &str = "thumbv7em-none-eabihf";
 
 /// Features that compile every family in; `cuda` is left out (it needs the CUDA toolkit).
-const FEATURES: &str = "csp-envs/mujoco,csp-train/mujoco,csp-export/mujoco";
+const FEATURES: &str = "csp-envs/mujoco,csp-train/mujoco,csp-export/mujoco,csp-results/mujoco";
 
 /// The `no_std` crates built for the host and the bare-metal target, by manifest path.
 const NO_STD_CRATES: &[&str] = &[

@@ -1,7 +1,7 @@
 //! Shared fixtures: hand-made sparse checkpoints written through csp-train's own API, and
 //! context files.
 //!
-//! A sparse checkpoint is an untrained model (`PolicyModel::new`, the same constructor training
+//! A sparse checkpoint is an untrained model (`PolicyNets::new`, the same constructor training
 //! uses) whose path selector's output layer is overwritten: weights 0 and bias +10 on chosen
 //! paths, -10 elsewhere, so p = sigmoid(+-10) selects exactly those paths for every z, while
 //! the parameter generator Phi(z) still makes the weights depend on z. Saved with csp-train's
@@ -13,11 +13,11 @@ use candle_core::Device;
 use csp_runtime::policy::Metadata;
 use csp_runtime::{Expr, Op, Policy, SymbolicArch};
 use csp_train::CspModel;
-use csp_train::agent::PolicyModel;
 use csp_train::checkpoint::model_metadata;
 use csp_train::config::{Setting, family_defaults};
-use csp_train::context::{ContextFile, collect_context};
-use csp_train::params::ParamStore;
+use csp_train::inference::context::{ContextFile, collect_context};
+use csp_train::nets::params::ParamStore;
+use csp_train::nets::policy::PolicyNets;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
@@ -68,7 +68,7 @@ pub fn sparse_checkpoint(dir: &Path, family: &str, seed: u64, paths: Option<&[us
     let (n, a) = (spec.obs_dim, spec.action_dim);
     let mut ps = ParamStore::new(&Device::Cpu);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let model = PolicyModel::new(&mut ps, &cfg, n, a, &fam.sample_tasks(seed), &mut rng).unwrap();
+    let model = PolicyNets::new(&mut ps, &cfg, n, a, &fam.sample_tasks(seed), &mut rng).unwrap();
     let n_weights = model.arch().unwrap().n_weights();
     let mut host = ps.to_host("").unwrap();
     if let Some(paths) = paths {

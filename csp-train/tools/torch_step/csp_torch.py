@@ -21,9 +21,9 @@ import torch.nn.functional as F
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
 
-LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # csp-train/src/actor.rs
-MIN_FACTOR_VARIANCE = 1e-7  # csp-train/src/encoder.rs
-SCORE_INIT_BIAS = 3.0  # csp-train/src/symbolic/params.rs
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # csp-train/src/nets/actor.rs
+MIN_FACTOR_VARIANCE = 1e-7  # csp-train/src/nets/encoder.rs
+SCORE_INIT_BIAS = 3.0  # csp-train/src/nets/symbolic/params.rs
 
 
 # ---------------------------------------------------------------------------------------------
@@ -178,7 +178,7 @@ class StepConfig:
         return self.obs_dim + self.action_dim + self.latent_dim
 
     def schedule(self, iteration):
-        """csp-train/src/schedule.rs: (temperature, l0_target) at `iteration`."""
+        """csp-train/src/sac/schedule.rs: (temperature, l0_target) at `iteration`."""
         t_e = max(self.schedule_iterations, 1)
         progress = 1.0 - min(iteration, self.schedule_iterations) / t_e
         tau = (1.0 - self.temperature_target) * progress + self.temperature_target
@@ -242,7 +242,7 @@ def _ensemble_params(p, name, members, sizes, out_bias, gen, dtype):
 
 
 def init_params(cfg, seed=0, dtype=torch.float32):
-    """Every parameter of csp-train's `Agent` for `cfg`, in its layout."""
+    """Every parameter of csp-train's `Learner` for `cfg`, in its layout."""
     gen = torch.Generator().manual_seed(seed)
     arch = architecture_a(cfg.obs_dim)
     n, a, lat = cfg.obs_dim, cfg.action_dim, cfg.latent_dim
@@ -287,7 +287,7 @@ def mlp(p, prefix, x):
 
 
 def tanh_gaussian(mean, log_std, eps):
-    """csp-train/src/actor.rs::tanh_gaussian: `a = tanh(mean + std eps)` and its log-density,
+    """csp-train/src/nets/actor.rs::tanh_gaussian: `a = tanh(mean + std eps)` and its log-density,
     with `ln(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2u))`."""
     u = mean + log_std.exp() * eps
     log_jac = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))

@@ -1,6 +1,6 @@
 """Variant (b), "efficient": csp-train's gradient step with the same tricks its Rust code uses.
 
-Mirrors `csp-train/src/sac.rs::train_step` line by line:
+Mirrors `csp-train/src/sac/step.rs::train_step` line by line:
 
 * the generator runs once per task (`[A, T, latent]` batched products), never per state;
 * all symbolic networks of a pass (mask samples x tasks x action dimensions) are one batched
@@ -12,9 +12,9 @@ Mirrors `csp-train/src/sac.rs::train_step` line by line:
   which is what the Rust hand-written backward computes too);
 * the actor loss never touches the critics' weights: the critics run forward with their
   activations kept, and `dL/da` of `-mean(min(Q1, Q2))` is back-propagated by hand, each state
-  through the smaller critic only (`critic.rs::input_grad_rows`); the actor then minimises the
+  through the smaller critic only (`nets/critic.rs::input_grad_rows`); the actor then minimises the
   surrogate `alpha mean(log pi) + sum(a * dL/da) + regularisers`, whose gradient is the real
-  loss's (`sac.rs`).
+  loss's (`csp-train/src/sac/step.rs`).
 * Adam over each group with `foreach=True`; the soft target update as one `_foreach_lerp_`.
 """
 import torch
@@ -26,7 +26,7 @@ from csp_torch import (
 
 
 def apply_op(op, args):
-    """csp-train/src/symbolic/ops.rs::apply."""
+    """csp-train/src/nets/symbolic/ops.rs::apply."""
     if op == "mul":
         return args[0].clamp(-MUL_CLAMP, MUL_CLAMP) * args[1].clamp(-MUL_CLAMP, MUL_CLAMP)
     if op == "div":
@@ -49,7 +49,7 @@ def apply_op(op, args):
 
 
 def penalty_sum(op, args):
-    """csp-train/src/symbolic/ops.rs::penalty_sum (None for operators without a penalty)."""
+    """csp-train/src/nets/symbolic/ops.rs::penalty_sum (None for operators without a penalty)."""
     if op == "mul":
         return (args[0].abs() - MUL_CLAMP).relu().sum() + (args[1].abs() - MUL_CLAMP).relu().sum()
     if op == "div":
@@ -62,7 +62,7 @@ def penalty_sum(op, args):
 
 
 class BatchedSymbolicNet:
-    """csp-train/src/symbolic/network.rs: `G` networks, each on its own `B` inputs."""
+    """csp-train/src/nets/symbolic/network.rs: `G` networks, each on its own `B` inputs."""
 
     def __init__(self, arch):
         self.arch = arch

@@ -141,7 +141,7 @@ def cmd_check(args):
 
 
 def rust_matmul_flops(cfg):
-    """The matrix products of one csp-train step (sac.rs, critic.rs, encoder.rs, nn.rs,
+    """The matrix products of one csp-train step (sac/step.rs, and nets/: critic.rs, encoder.rs, nn.rs,
     symbolic/network.rs), 2 m n k each, grouped by phase. Autograd's products (encoder, std
     net, generator, symbolic network) are counted as candle computes them: both operand
     gradients of every product whose operands are tracked."""

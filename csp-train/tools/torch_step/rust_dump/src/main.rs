@@ -14,13 +14,12 @@
 use anyhow::{Context, Result};
 use candle_core::Device;
 use csp_envs::EnvSpec;
-use csp_train::agent::Agent;
-use csp_train::collect::TaskBuffers;
+use csp_train::sac::learner::Learner;
+use csp_train::rollout::collect::TaskBuffers;
 use csp_train::config::{Setting, family_defaults};
-use csp_train::noise::Noise;
-use csp_train::params::HostTensors;
-use csp_train::sac::{StepBatch, StepParams, StepStats};
-use csp_train::schedule;
+use csp_train::nets::noise::Noise;
+use csp_train::sac::step::{StepBatch, StepParams, StepStats};
+use csp_train::sac::schedule;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
@@ -31,9 +30,9 @@ fn dump(case: &str, family: &str, obs: usize, act: usize, steps: usize, out: &Pa
     let cfg = family_defaults(family, Setting::Paper)?;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut agent = Agent::new(&cfg, &EnvSpec::unbounded("bench", obs, act), &csp_envs::TaskSet { train: Vec::new(), test: Vec::new() }, &dev, &mut rng)?;
+    let mut learner = Learner::new(&cfg, &EnvSpec::unbounded("bench", obs, act), &csp_envs::TaskSet { train: Vec::new(), test: Vec::new() }, &dev, &mut rng)?;
     let buffers = TaskBuffers::random(cfg.meta_batch.max(10), obs, act, 1000, &mut rng);
-    let layout = agent.model.encoder.as_ref().map(|e| e.layout());
+    let layout = learner.policy.encoder.as_ref().map(|e| e.layout());
     let params = StepParams::from_config(&cfg);
     let sched = schedule::at(
         5,
@@ -41,7 +40,7 @@ fn dump(case: &str, family: &str, obs: usize, act: usize, steps: usize, out: &Pa
         cfg.temperature_target,
         cfg.l0_target_ratio,
     );
-    let mut tensors = agent.ps.to_host("")?;
+    let mut tensors = learner.ps.to_host("")?;
     let mut noise_rng = ChaCha8Rng::seed_from_u64(1);
     let mut stats: Vec<StepStats> = Vec::new();
     for k in 0..steps {
@@ -65,7 +64,7 @@ fn dump(case: &str, family: &str, obs: usize, act: usize, steps: usize, out: &Pa
             rng: &mut noise_rng,
             device: &dev,
         };
-        stats.push(agent.train_step(&batch, &params, sched, &mut noise)?);
+        stats.push(learner.train_step(&batch, &params, sched, &mut noise)?);
     }
     let meta = BTreeMap::from([("steps".to_string(), steps.to_string())]);
     tensors.save(&out.join(format!("{case}.safetensors")), &meta)?;

@@ -1,0 +1,8 @@
+//! Process and file plumbing every other module leans on: atomic writes ([`fsutil`]), SHA-256
+//! digests of files and tensors ([`digest`]), the thread settings every binary applies first
+//! thing ([`threads`]) and the training binary's allocator ([`allocator`]).
+
+pub mod allocator;
+pub mod digest;
+pub mod fsutil;
+pub mod threads;
