@@ -7,14 +7,15 @@
 //! with twin Q networks trains it all. After training, each task's network collapses into a
 //! closed-form formula (`csp-export`).
 //!
-//! Map of the crate, one folder per concern, lower layers first (no module imports one above
-//! it):
-//! * the shared types at the top: [`config`] (the one configuration struct, its CPU and paper
-//!   settings), [`transition`] (what a context carries), [`task_space`] (task parameters as
-//!   standardised points), [`checkpoint`] (the run directory's model and state files);
+//! Map of the crate, one folder per concern, in layers: a module imports only from the
+//! entries listed before its own.
+//! * the shared types: [`config`] (the one configuration struct, its CPU and paper settings),
+//!   [`transition`] (what a context carries), [`task_space`] (task parameters as standardised
+//!   points);
 //! * [`support`]: atomic writes, digests, thread settings, the allocator;
 //! * [`nets`]: the networks (encoder, symbolic and MLP actors, critics), their parameters and
 //!   Adam;
+//! * [`checkpoint`]: the run directory's model and state files;
 //! * [`rollout`]: episodes into replay buffers, and the evaluation protocol;
 //! * [`sac`]: the learner and one gradient step;
 //! * [`inference`]: a trained model as csp-export reads it, context files, and the context
