@@ -315,8 +315,14 @@ impl Short {
 /// read into memory.
 trait Accept<'de>: Sized {
     type Value;
-    fn ctx(&self) -> &Ctx;
-    fn path(&self) -> &Path<'_>;
+    /// Where the value is read: the document (for error positions) and its JSON path.
+    fn at(&self) -> (&Ctx, &Path<'_>);
+    fn ctx(&self) -> &Ctx {
+        self.at().0
+    }
+    fn path(&self) -> &Path<'_> {
+        self.at().1
+    }
     /// What is expected here, for [`ErrorKind::WrongType`].
     fn expected(&self) -> &'static str;
     /// Called before the value is read (for the limits on nesting and counts).
@@ -400,11 +406,8 @@ struct Key<'c, 'p> {
 
 impl<'de> Accept<'de> for Key<'_, '_> {
     type Value = usize;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        self.path
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, self.path)
     }
     fn expected(&self) -> &'static str {
         "a key"
@@ -486,11 +489,8 @@ enum Value {
 
 impl<'de> Accept<'de> for Scalar<'_, '_> {
     type Value = Value;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        self.path
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, self.path)
     }
     fn expected(&self) -> &'static str {
         self.expected
@@ -608,11 +608,8 @@ struct Array<'c, 'p, E> {
 
 impl<'de, E: Elements<'de>> Accept<'de> for Array<'_, '_, E> {
     type Value = Vec<E::Item>;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        self.path
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, self.path)
     }
     fn expected(&self) -> &'static str {
         "an array"
@@ -759,11 +756,8 @@ struct ObjectReader<'c, 'p, 'o, O> {
 
 impl<'de, O: Object> Accept<'de> for ObjectReader<'_, '_, '_, O> {
     type Value = O::Item;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        self.path
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, self.path)
     }
     fn expected(&self) -> &'static str {
         "an object"
@@ -901,11 +895,8 @@ struct Context<'c, 'p> {
 
 impl<'de> Accept<'de> for Context<'_, '_> {
     type Value = Option<Vec<f64>>;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        self.path
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, self.path)
     }
     fn expected(&self) -> &'static str {
         "an array"
@@ -935,11 +926,8 @@ struct PolicyReader<'c> {
 
 impl<'de> Accept<'de> for PolicyReader<'_> {
     type Value = Policy;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        &Path::Root
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, &Path::Root)
     }
     fn expected(&self) -> &'static str {
         "an object"
@@ -1098,11 +1086,8 @@ enum Node {
 
 impl<'de> Accept<'de> for ExprReader<'_, '_> {
     type Value = Expr;
-    fn ctx(&self) -> &Ctx {
-        self.ctx
-    }
-    fn path(&self) -> &Path<'_> {
-        self.path
+    fn at(&self) -> (&Ctx, &Path<'_>) {
+        (self.ctx, self.path)
     }
     fn expected(&self) -> &'static str {
         "an expression (a number, {\"var\": i} or {\"op\": ...})"
