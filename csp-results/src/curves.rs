@@ -11,11 +11,10 @@
 //! Text uses the DejaVu Sans font csp-train embeds (`csp-train/assets/`).
 
 use super::runs::setting_name;
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use csp_train::config::{PolicyKind, Setting};
 use csp_train::run::metrics::Metrics;
-use csp_train::run::plots::register_font;
-use csp_train::support::fsutil::write_atomic;
+use csp_train::run::plots::render_png;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
@@ -176,37 +175,6 @@ fn draw<DB: DrawingBackend>(
         .draw()
         .map_err(|x| e(&x))?;
     Ok(())
-}
-
-/// Renders into an RGB buffer of `size` with `f` and writes it as a PNG (atomically).
-fn render_png(
-    path: &Path,
-    size: (u32, u32),
-    f: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<(), String>,
-) -> Result<()> {
-    register_font();
-    let (w, h) = size;
-    let mut buf = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-        f(&root).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-        root.present()
-            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-    }
-    let mut bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut bytes, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc
-            .write_header()
-            .map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
-        wr.write_image_data(&buf)
-            .map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
-    }
-    write_atomic(path, &bytes)
 }
 
 /// File name of one family's chart.

@@ -149,6 +149,21 @@ pub struct CheckpointData<'a> {
     pub state: RunState,
 }
 
+impl CheckpointData<'_> {
+    /// Writes `dir/model.safetensors`, self-contained (config, sizes, task set and `iteration`
+    /// in its metadata).
+    fn save_model(&self, dir: &Path, iteration: usize) -> Result<()> {
+        let meta = model_metadata(
+            self.config,
+            self.obs_dim,
+            self.action_dim,
+            self.tasks,
+            iteration,
+        )?;
+        self.model.save(&dir.join("model.safetensors"), &meta)
+    }
+}
+
 /// Where a run keeps its checkpoints and the `LATEST`/`BEST` pointers.
 pub fn checkpoints_dir(run: &Path) -> PathBuf {
     run.join("checkpoints")
@@ -173,24 +188,37 @@ pub fn model_metadata(
     Ok(m)
 }
 
-/// Writes checkpoint `data` into `run` and prunes old ones. Returns its directory.
-pub fn save(run: &Path, data: &CheckpointData, keep: usize) -> Result<PathBuf> {
+/// A fresh temporary directory for checkpoint directory `name` of `run` (removed first if an
+/// earlier write left it): `(checkpoints dir, temporary dir)`.
+fn staging_dir(run: &Path, name: &str) -> Result<(PathBuf, PathBuf)> {
     let dir = checkpoints_dir(run);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let name = format!("ckpt-{:06}", data.state.iteration);
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp)?;
     }
     std::fs::create_dir_all(&tmp)?;
-    let meta = model_metadata(
-        data.config,
-        data.obs_dim,
-        data.action_dim,
-        data.tasks,
-        data.state.iteration,
-    )?;
-    data.model.save(&tmp.join("model.safetensors"), &meta)?;
+    Ok((dir, tmp))
+}
+
+/// Renames the complete `tmp` to `dir/name`, then names it in the pointer file (`LATEST`,
+/// `BEST`) atomically: a reader sees the old checkpoint or the new one, never a partial one.
+fn publish(dir: &Path, tmp: &Path, name: &str, pointer: &str) -> Result<PathBuf> {
+    let final_dir = dir.join(name);
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir)?;
+    }
+    std::fs::rename(tmp, &final_dir)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), final_dir.display()))?;
+    write_atomic(&dir.join(pointer), name.as_bytes())?;
+    Ok(final_dir)
+}
+
+/// Writes checkpoint `data` into `run` and prunes old ones. Returns its directory.
+pub fn save(run: &Path, data: &CheckpointData, keep: usize) -> Result<PathBuf> {
+    let name = format!("ckpt-{:06}", data.state.iteration);
+    let (dir, tmp) = staging_dir(run, &name)?;
+    data.save_model(&tmp, data.state.iteration)?;
     let kind = |k: &str| {
         let mut m = BTreeMap::new();
         m.insert("format".to_string(), format!("csp-{k}"));
@@ -204,13 +232,7 @@ pub fn save(run: &Path, data: &CheckpointData, keep: usize) -> Result<PathBuf> {
         &tmp.join("state.json"),
         serde_json::to_string_pretty(&data.state)?.as_bytes(),
     )?;
-    let final_dir = dir.join(&name);
-    if final_dir.exists() {
-        std::fs::remove_dir_all(&final_dir)?;
-    }
-    std::fs::rename(&tmp, &final_dir)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), final_dir.display()))?;
-    write_atomic(&dir.join("LATEST"), name.as_bytes())?;
+    let final_dir = publish(&dir, &tmp, &name, "LATEST")?;
     // Prune: keep the newest `keep` complete checkpoints.
     let mut all: Vec<String> = std::fs::read_dir(&dir)?
         .filter_map(|e| e.ok())
@@ -230,33 +252,14 @@ pub fn save(run: &Path, data: &CheckpointData, keep: usize) -> Result<PathBuf> {
 /// Writes the selected model: `best-N/` (model and `best.json`) under a temporary name, then
 /// `BEST` (atomically), then removes the previous `best-*` directories.
 pub fn save_best(run: &Path, data: &CheckpointData, best: &BestModel) -> Result<PathBuf> {
-    let dir = checkpoints_dir(run);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let name = format!("best-{:06}", best.iteration);
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp)?;
-    }
-    std::fs::create_dir_all(&tmp)?;
-    let meta = model_metadata(
-        data.config,
-        data.obs_dim,
-        data.action_dim,
-        data.tasks,
-        best.iteration,
-    )?;
-    data.model.save(&tmp.join("model.safetensors"), &meta)?;
+    let (dir, tmp) = staging_dir(run, &name)?;
+    data.save_model(&tmp, best.iteration)?;
     write_atomic(
         &tmp.join("best.json"),
         serde_json::to_string_pretty(best)?.as_bytes(),
     )?;
-    let final_dir = dir.join(&name);
-    if final_dir.exists() {
-        std::fs::remove_dir_all(&final_dir)?;
-    }
-    std::fs::rename(&tmp, &final_dir)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), final_dir.display()))?;
-    write_atomic(&dir.join("BEST"), name.as_bytes())?;
+    let final_dir = publish(&dir, &tmp, &name, "BEST")?;
     for e in std::fs::read_dir(&dir)?.filter_map(|e| e.ok()) {
         let n = e.file_name().to_string_lossy().into_owned();
         if n.starts_with("best-") && n != name {

@@ -217,38 +217,14 @@ mod tests {
         let y = e.forward(&x, false).unwrap().to_vec3::<f32>().unwrap();
         // Member by member with plain loops.
         for (m, ym) in y.iter().enumerate() {
-            let w0 = ps
-                .get("e.l0.w")
-                .unwrap()
-                .as_tensor()
-                .get(m)
-                .unwrap()
-                .to_vec2::<f32>()
-                .unwrap();
-            let b0 = ps
-                .get("e.l0.b")
-                .unwrap()
-                .as_tensor()
-                .get(m)
-                .unwrap()
-                .to_vec2::<f32>()
-                .unwrap();
-            let w1 = ps
-                .get("e.l1.w")
-                .unwrap()
-                .as_tensor()
-                .get(m)
-                .unwrap()
-                .to_vec2::<f32>()
-                .unwrap();
-            let b1 = ps
-                .get("e.l1.b")
-                .unwrap()
-                .as_tensor()
-                .get(m)
-                .unwrap()
-                .to_vec2::<f32>()
-                .unwrap();
+            let member = |name: &str| {
+                let t = ps.get(name).unwrap().as_tensor().get(m).unwrap();
+                t.to_vec2::<f32>().unwrap()
+            };
+            let w0 = member("e.l0.w");
+            let b0 = member("e.l0.b");
+            let w1 = member("e.l1.w");
+            let b1 = member("e.l1.b");
             assert_eq!(b1[0], vec![3.0, 3.0]);
             let xin = [0.1f32, 0.2, 0.3];
             let h: Vec<f32> = (0..4)

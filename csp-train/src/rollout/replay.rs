@@ -143,39 +143,27 @@ impl ReplayBuffer {
         out
     }
 
+    /// The stored columns with their names and widths (`None`: one scalar per transition), in
+    /// the order checkpoints keep them.
+    fn columns(&self) -> [(&'static str, Option<usize>, &Vec<f32>); 6] {
+        let (n, a) = (Some(self.obs_dim), Some(self.action_dim));
+        [
+            ("obs", n, &self.obs),
+            ("actions", a, &self.actions),
+            ("rewards", None, &self.rewards),
+            ("next_obs", n, &self.next_obs),
+            ("terminated", None, &self.terminated),
+            ("truncated", None, &self.truncated),
+        ]
+    }
+
     /// Stores the buffer's columns under `prefix` (for checkpoints).
     pub fn save_into(&self, prefix: &str, out: &mut HostTensors) {
         let rows = self.len;
-        out.insert_raw(
-            &format!("{prefix}.obs"),
-            vec![rows, self.obs_dim],
-            self.obs.clone(),
-        );
-        out.insert_raw(
-            &format!("{prefix}.actions"),
-            vec![rows, self.action_dim],
-            self.actions.clone(),
-        );
-        out.insert_raw(
-            &format!("{prefix}.rewards"),
-            vec![rows],
-            self.rewards.clone(),
-        );
-        out.insert_raw(
-            &format!("{prefix}.next_obs"),
-            vec![rows, self.obs_dim],
-            self.next_obs.clone(),
-        );
-        out.insert_raw(
-            &format!("{prefix}.terminated"),
-            vec![rows],
-            self.terminated.clone(),
-        );
-        out.insert_raw(
-            &format!("{prefix}.truncated"),
-            vec![rows],
-            self.truncated.clone(),
-        );
+        for (name, width, data) in self.columns() {
+            let shape = width.map_or(vec![rows], |w| vec![rows, w]);
+            out.insert_raw(&format!("{prefix}.{name}"), shape, data.clone());
+        }
         out.insert_raw(&format!("{prefix}.cursor"), vec![1], vec![self.next as f32]);
     }
 

@@ -18,6 +18,7 @@
 use crate::run::metrics::Metrics;
 use crate::support::fsutil::write_atomic;
 use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -27,8 +28,8 @@ const SIZE: (u32, u32) = (900, 560);
 static REGISTER: Once = Once::new();
 
 /// Registers the embedded font as plotters' `sans-serif` (once per process): the charts' text
-/// must not depend on the fonts a machine has. csp-results' curves call it too.
-pub fn register_font() {
+/// must not depend on the fonts a machine has.
+fn register_font() {
     REGISTER.call_once(|| {
         // The embedded file is a valid TrueType font; a failure would only lose the text.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
@@ -75,17 +76,12 @@ pub fn line_chart(
     y_desc: &str,
     series: &[Series],
 ) -> Result<()> {
-    register_font();
     let Some(((x0, x1), (y0, y1))) = bounds(series) else {
         return Ok(());
     };
-    let (w, h) = SIZE;
-    let mut buf = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, SIZE).into_drawing_area();
-        let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
-        root.fill(&WHITE).map_err(|e| err(&e))?;
-        let mut chart = ChartBuilder::on(&root)
+    render_png(path, SIZE, |root| {
+        let err = |e: &dyn std::fmt::Display| e.to_string();
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 22))
             .margin(14)
             .x_label_area_size(44)
@@ -118,12 +114,32 @@ pub fn line_chart(
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
             .draw()
-            .map_err(|e| err(&e))?;
-        root.present().map_err(|e| err(&e))?;
-    }
-    let mut png_bytes = Vec::new();
+            .map_err(|e| err(&e))
+    })
+}
+
+/// Renders into an RGB buffer of `size` with `f` (on a white background, with the embedded
+/// font) and writes it as a PNG, atomically. Every chart of csp-train and csp-results goes
+/// through here.
+pub fn render_png(
+    path: &Path,
+    size: (u32, u32),
+    f: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<(), String>,
+) -> Result<()> {
+    register_font();
+    let (w, h) = size;
+    let mut buf = vec![0u8; (w * h * 3) as usize];
     {
-        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+        f(&root).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+        root.present()
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+    }
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut wr = enc
@@ -132,7 +148,7 @@ pub fn line_chart(
         wr.write_image_data(&buf)
             .map_err(|e| anyhow!("encoding {}: {e}", path.display()))?;
     }
-    write_atomic(path, &png_bytes)
+    write_atomic(path, &bytes)
 }
 
 const BLUE_: RGBColor = RGBColor(31, 119, 180);
