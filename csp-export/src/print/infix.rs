@@ -7,7 +7,7 @@
 //! exactly the order `Expr::eval` does (`((b + w1 e1) + w2 e2)`, `b - w e` being `b + (-w) e`
 //! bit for bit), so a compiled Rust formula reproduces the runtime's numbers exactly.
 
-use super::{INFIX, Precedence, PrecedenceTable, operand, parenthesize, precedence};
+use super::{INFIX, Precedence, PrecedenceTable, join_signed, operand, parenthesize, precedence};
 use csp_runtime::{Expr, Op};
 
 /// How one infix target writes the leaves and operators.
@@ -100,17 +100,7 @@ fn linear(terms: &[(f64, Expr)], bias: f64, sp: &dyn Spelling) -> String {
             items.push(b);
         }
     }
-    let mut out = String::new();
-    for (k, (negative, body)) in items.into_iter().enumerate() {
-        match (k, negative) {
-            (0, false) => {}
-            (0, true) => out.push('-'),
-            (_, false) => out.push_str(" + "),
-            (_, true) => out.push_str(" - "),
-        }
-        out.push_str(&body);
-    }
-    out
+    join_signed(items)
 }
 
 #[cfg(test)]

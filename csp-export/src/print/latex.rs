@@ -8,7 +8,9 @@
 //! (`\operatorname{mul}`, `\operatorname{div}`, `\operatorname{cexp}`, `\operatorname{clog}`,
 //! `\operatorname{cond}`), explained in a comment line above the equations.
 
-use super::{Document, Precedence, PrecedenceTable, operand, parenthesize, precedence};
+use super::{
+    Document, Precedence, PrecedenceTable, join_signed, operand, parenthesize, precedence,
+};
 use crate::interval;
 use csp_runtime::ops::{DIV_MIN_DENOMINATOR, EXP_MAX, EXP_MIN, LOG_MIN, MUL_CLAMP};
 use csp_runtime::{Expr, Op};
@@ -147,17 +149,7 @@ impl Printer<'_> {
         if bias != 0.0 || terms.is_empty() {
             items.push((bias < 0.0, number(bias.abs())));
         }
-        let mut out = String::new();
-        for (k, (negative, body)) in items.into_iter().enumerate() {
-            match (k, negative) {
-                (0, false) => {}
-                (0, true) => out.push('-'),
-                (_, false) => out.push_str(" + "),
-                (_, true) => out.push_str(" - "),
-            }
-            out.push_str(&body);
-        }
-        out
+        join_signed(items)
     }
 }
 

@@ -175,10 +175,37 @@ pub fn variable_names(given: &[String], n: usize, valid: impl Fn(&str) -> bool) 
     given.to_vec()
 }
 
+/// Signed terms joined as a sum: `a + b - c`, the first one's sign a unary minus (`-a + b`).
+/// Each item is `(negative, body)` with the body printed without its sign.
+pub(crate) fn join_signed(items: Vec<(bool, String)>) -> String {
+    let mut out = String::new();
+    for (k, (negative, body)) in items.into_iter().enumerate() {
+        match (k, negative) {
+            (0, false) => {}
+            (0, true) => out.push('-'),
+            (_, false) => out.push_str(" + "),
+            (_, true) => out.push_str(" - "),
+        }
+        out.push_str(&body);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use csp_runtime::Expr;
+
+    #[test]
+    fn signed_terms_join_with_their_signs() {
+        let s = |v: &[(bool, &str)]| v.iter().map(|&(n, b)| (n, b.to_string())).collect();
+        assert_eq!(
+            join_signed(s(&[(true, "a"), (false, "b"), (true, "c")])),
+            "-a + b - c"
+        );
+        assert_eq!(join_signed(s(&[(false, "a")])), "a");
+        assert_eq!(join_signed(Vec::new()), "");
+    }
 
     #[test]
     fn hex_floats_are_exact() {
