@@ -2,7 +2,7 @@
 //!
 //! This is the deployed path end to end: the policy as a controller loads it (a
 //! [`csp_runtime::Policy`], compiled to a [`Program`]), acting on the environment's `f64`
-//! observations, one step at a time. The trainer's own evaluation (spec section 7) runs the
+//! observations, one step at a time. The trainer's own evaluation (docs/method.md, "Evaluation") runs the
 //! same formula as a network (`SymbolicArch::forward`); `tests/end_to_end.rs` checks that both
 //! give the same actions on the same states.
 

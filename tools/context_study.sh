@@ -14,8 +14,9 @@
 #   oracle    --context oracle: z is the task's standardised true parameters, no encoder
 #   zgrad     --actor-z-grad: the actor loss also trains the encoder through z
 #   mlp       --policy mlp: PEARL's neural actor (reads z as an input)
-#   <v>-5x    any variant above with five times the gradient steps per iteration (the longer
-#             budget, for families the CPU setting leaves short of learning: Half-Cheetah-vel)
+#   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
+#             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
+#             `encoder-10x`)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 family=${1:?usage: tools/context_study.sh FAMILY SEED}
@@ -26,7 +27,9 @@ JOBS=${JOBS:-1}
 
 flags() {
     case $1 in
-        *-5x) echo "$(flags "${1%-5x}") --train-steps-per-iteration $((5 * $(steps_per_iteration)))" ;;
+        *-[0-9]x | *-[0-9][0-9]x)
+            local times=${1##*-}
+            echo "$(flags "${1%-*}") --train-steps-per-iteration $((${times%x} * $(steps_per_iteration)))" ;;
         encoder) echo "" ;;
         oracle) echo "--context oracle" ;;
         zgrad) echo "--actor-z-grad" ;;

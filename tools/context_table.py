@@ -1,12 +1,25 @@
 #!/usr/bin/env python3
 """Prints the context study's table (markdown) from the ablation.json files that
-tools/context_study.sh writes under runs/context/<family>/<variant>/seed<S>/.
+tools/context_study.sh writes under runs/context/<family>/<variant>/seed<S>/, then, for every
+family and variant with two seeds or more, the test across seeds: the mean own - far (and the
+own return) over seeds, its standard error, Student's t with seeds - 1 degrees of freedom, and
+how many seeds have own > far. A seed is one sample: the test tasks within a run share its
+training, so the seed-to-seed spread is the noise the gain must beat.
 
-    python3 tools/context_table.py [ROOT]        # ROOT defaults to runs/context
+    python3 tools/context_table.py [ROOT...]
+
+ROOT defaults to runs/context and results/models. Under results/models a directory is named
+<family>-<variant>-seed<S> (<family>-seed<S> for the default `encoder`); a run found under
+both roots is counted once, from the first.
 """
 import json
+import math
 import pathlib
 import sys
+from collections import defaultdict
+
+# Two-sided 5 % critical values of Student's t for 1-9 degrees of freedom.
+T_CRIT_05 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262]
 
 
 def fmt(v, digits=1, pct=False):
@@ -19,15 +32,44 @@ def gap(g):
     return f"{g['mean']:+.1f} ± {g['se']:.1f}"
 
 
+FAMILIES = [
+    "cartpole-fl-ood",
+    "lunarlander-params",
+    "hopper-params",
+    "walker2d-params",
+    "invdoublependulum-params",
+    "cheetah-vel-ood",
+]
+
+
+def ablations(root):
+    """(family, variant, seed, path) of every ablation.json under root, in either layout."""
+    for f in sorted(root.glob("*/*/seed*/ablation.json")):
+        yield f.parts[-4], f.parts[-3], f.parts[-2], f
+    for f in sorted(root.glob("*-seed*/ablation.json")):
+        name, seed = f.parent.name.rsplit("-", 1)
+        family = next((fam for fam in FAMILIES if name.startswith(fam)), None)
+        if family is not None:
+            variant = name[len(family) + 1 :] or "encoder"
+            yield family, variant, seed, f
+
+
 def main():
-    root = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "runs/context")
-    files = sorted(root.glob("*/*/seed*/ablation.json"))
-    if not files:
-        sys.exit(f"no ablation.json under {root} (run tools/context_study.sh first)")
-    for f in files:
-        family, variant, seed = f.parts[-4], f.parts[-3], f.parts[-2]
+    roots = [pathlib.Path(r) for r in sys.argv[1:]] or [
+        pathlib.Path("runs/context"),
+        pathlib.Path("results/models"),
+    ]
+    found = {}
+    for root in roots:
+        for family, variant, seed, f in ablations(root):
+            found.setdefault((family, seed, variant), f)
+    if not found:
+        sys.exit(f"no ablation.json under {', '.join(map(str, roots))} (run tools/context_study.sh first)")
+    by_variant = defaultdict(list)
+    for (family, seed, variant), f in sorted(found.items()):
         a = json.loads(f.read_text())
         own, far, shuffled, prior = a["mean"]
+        by_variant[(family, variant)].append((own, a["own_minus_far"]["mean"]))
         print(
             f"| {family}, {seed} | {variant} | {own:.1f} | {far:.1f} | {shuffled:.1f} | {prior:.1f} "
             f"| {gap(a['own_minus_far'])} | {gap(a['own_minus_prior'])} "
@@ -35,6 +77,31 @@ def main():
             f"| {fmt(a['coefficient_spread'], pct=True)} | {fmt(a.get('saturated_scores'), pct=True)} "
             f"| {fmt(a['probe_r2'], 2)} |"
         )
+    across = [(k, v) for k, v in sorted(by_variant.items()) if len(v) >= 2]
+    if across:
+        print()
+        print("| family | z from | seeds | own return | own - far | t | own > far |")
+        print("|---|---|---|---|---|---|---|")
+    for (family, variant), runs in across:
+        n = len(runs)
+        own_m, own_se = mean_se([r[0] for r in runs])
+        gap_m, gap_se = mean_se([r[1] for r in runs])
+        t_stat = gap_m / gap_se if gap_se > 0 else math.inf
+        crit = T_CRIT_05[min(n - 1, len(T_CRIT_05)) - 1]
+        mark = " (p < 0.05)" if abs(t_stat) > crit else ""
+        wins = sum(r[1] > 0 for r in runs)
+        print(
+            f"| {family} | {variant} | {n} | {own_m:.1f} ± {own_se:.1f} "
+            f"| {gap_m:+.1f} ± {gap_se:.1f} | {t_stat:.2f}{mark} | {wins} of {n} |"
+        )
+
+
+def mean_se(xs):
+    """Mean and standard error (sample standard deviation / sqrt(n)) of xs."""
+    n = len(xs)
+    m = sum(xs) / n
+    var = sum((x - m) ** 2 for x in xs) / (n - 1)
+    return m, math.sqrt(var / n)
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ impl Default for RolloutOptions {
 
 /// The states of rollouts of `task` (row-major, `spec.obs_dim` values each): the first
 /// observation and every next one, up to the horizon or termination. `policy(obs, action)`
-/// writes the action in `[-1, 1]`-bounded units of the spec.
+/// writes the action in `[-1, 1]`-bounded units of the environment spec.
 pub fn rollout_states(
     family: &dyn TaskFamily,
     task: &Task,

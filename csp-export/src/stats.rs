@@ -261,7 +261,7 @@ mod tests {
 
     #[test]
     fn the_pearl_actor_of_the_spec_costs_about_two_times_186k() {
-        // spec section 9: n = 11, A = 3 -> about 186,000 multiply-adds.
+        // The paper's figure for its actor: n = 11, A = 3 -> about 186,000 multiply-adds.
         assert_eq!(pearl_actor_flops(11, 5, 3), 2 * 186_600);
     }
 

@@ -298,7 +298,7 @@ fn notes(
         .map(|(_, s)| s.options)
         .unwrap_or_default();
     let mut s = format!(
-        "\nReturns: the evaluation protocol (spec section 7) with the deployed policy, {} runs per task, \
+        "\nReturns: the evaluation protocol (docs/method.md, \"Evaluation\") with the deployed policy, {} runs per task, \
          seed {} (`csp-train evaluate --run RUN --tasks test|train --runs {} --seed {}`), on all test \
          and all train tasks; per seed the mean over tasks, then mean ± sample std over seeds. \
          Random: a uniformly random policy on the test tasks. Paths and FLOPs: every test task exported \

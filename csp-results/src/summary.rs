@@ -1,7 +1,7 @@
 //! One run's numbers for the table, computed once per checkpoint and kept in the run
 //! directory (`summary.json`, exported formulas under `export/`).
 //!
-//! * **Returns**: the evaluation protocol of spec section 7 with the deployed policy (CSP: the
+//! * **Returns**: the evaluation protocol (docs/method.md, "Evaluation") with the deployed policy (CSP: the
 //!   formula with mask `p > 0.5` and the mean action; PEARL: the mean action), csp-train's own
 //!   [`evaluate_tasks`], on every test task and every train task, `runs_per_task` times each.
 //!   Each task set gets its own generator seeded with `eval_seed`, so the numbers are exactly

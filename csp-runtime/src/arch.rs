@@ -4,7 +4,7 @@
 //! trained network into formulas by walking the same description, so the two can never disagree
 //! on which weight connects which node.
 //!
-//! Wiring (dense connections, spec section 2): layer `i` reads `x_i`, the concatenation of the
+//! Wiring (dense connections): layer `i` reads `x_i`, the concatenation of the
 //! raw inputs and every earlier operator output, computes `h = (W_i * M_i) x_i + b_i` with one
 //! row per operator input slot, lets each operator read its consecutive slots of `h`, and
 //! appends the operator outputs: `x_{i+1} = concat(x_i, outputs)`. The output node is
@@ -199,7 +199,7 @@ mod tests {
 
     #[test]
     fn architecture_a_has_the_sizes_of_the_spec() {
-        // spec section 2: n = 11, architecture A -> 808 weights and 39 biases per action.
+        // The paper's count: n = 11, architecture A -> 808 weights and 39 biases per action.
         let arch = SymbolicArch::architecture_a(11);
         assert_eq!(arch.n_weights(), 808);
         assert_eq!(arch.n_biases(), 39);

@@ -8,7 +8,7 @@
 //! Gradient steps use the paper's network sizes (critics 300-300-300, encoder 200-200-200,
 //! generator 64-64), meta-batch 10 x 256 transitions, context 100, architecture A, on random
 //! replay data, for the cart-pole (obs 4, action 1) and hopper (obs 11, action 3) sizes, plus
-//! the cart-pole CPU setting. The PyTorch reference (spec section 10, measured on the project's
+//! the cart-pole CPU setting. The PyTorch reference (the authors' code, measured on the project's
 //! 2-core machine with the authors' code) is printed alongside as a ratio. Collection speed is
 //! the real collector with an untrained CSP policy on cart-pole and lunar lander.
 //!
@@ -37,7 +37,7 @@ use std::time::Instant;
 static ALLOCATOR: csp_train::support::allocator::Allocator =
     csp_train::support::allocator::Allocator;
 
-/// PyTorch ms per step (1 thread, 2 threads), spec section 10.
+/// PyTorch ms per step (1 thread, 2 threads) of the authors' code, measured once.
 const TORCH_CARTPOLE: (f64, f64) = (282.0, 212.0);
 const TORCH_HOPPER: (f64, f64) = (609.0, 399.0);
 

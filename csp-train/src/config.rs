@@ -2,7 +2,7 @@
 //!
 //! A run's configuration is resolved in three layers, later ones winning:
 //! 1. the family's *setting* (`--setting cpu`, the default, or `--setting paper`): the table in
-//!    [`family_defaults`], whose paper numbers are the spec's (section 6) and whose CPU numbers
+//!    [`family_defaults`], whose paper numbers are the paper's table and whose CPU numbers
 //!    are this project's choice for a 2-core machine (see the crate README);
 //! 2. a TOML or JSON file (`--config`), any subset of the fields;
 //! 3. command-line flags, one per field (`--train-steps-per-iteration 500`).
@@ -25,7 +25,7 @@ use std::path::Path;
 pub enum Setting {
     /// Sized to train in minutes to an hour on a 2-core CPU.
     Cpu,
-    /// The spec's (paper's) numbers; needs a GPU-days budget.
+    /// The paper's numbers; needs a GPU-days budget.
     Paper,
 }
 
@@ -117,7 +117,7 @@ config! {
     /// Actor: `symbolic` (CSP) or `mlp` (PEARL's neural actor).
     #[arg(value_enum)]
     policy: PolicyKind,
-    /// Single-task mode (spec section 8): no encoder, generator or selector; one task.
+    /// Single-task mode: no encoder, generator or selector; one task.
     #[arg(num_args = 0..=1, default_missing_value = "true")]
     single_task: bool,
     /// Single-task mode: the task's parameters as JSON (e.g. `{"gravity": -10.0}`); empty for
@@ -219,7 +219,7 @@ config! {
     /// uses the exact `-ln(1 - tanh(u)^2)`, which grows like 2|u| when the pre-tanh
     /// mean u is huge; a value e > 0 uses `-ln(1 - tanh(u)^2 + e)` as rlkit (the authors' code
     /// base) does with 1e-6, which caps the correction at `-ln(e)` per action dimension. See
-    /// the crate README, "Lunar lander, seed 1". Saved configurations without the field read 0.
+    /// docs/benchmarks.md, "Lunar lander's log pi". Saved configurations without the field read 0.
     #[serde(default)]
     log_prob_jacobian_eps: f64,
     /// Evaluate every this many iterations (and at the last).
@@ -238,7 +238,7 @@ config! {
     device: String,
 }
 
-/// The paper's table (spec section 6) for one family: meta batch, alpha_2, l_e, t_e, initial,
+/// The paper's table for one family: meta batch, alpha_2, l_e, t_e, initial,
 /// prior and posterior steps, iterations.
 struct PaperRow {
     meta_batch: usize,
@@ -337,7 +337,7 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         mlp_log_std_reg: 1e-3,
         // Lunar lander: rlkit's capped tanh correction of log pi (PEARL's own code uses it). With
         // the exact one, seed 1's initial pre-tanh means of ~1e5 drove the Q values to -1e6 and
-        // training never recovered (crate README, "Lunar lander, seed 1").
+        // training never recovered (docs/benchmarks.md, "Lunar lander's log pi").
         log_prob_jacobian_eps: if family == "lunarlander-params" {
             1e-6
         } else {

@@ -1,7 +1,7 @@
 //! `csp-quickstart`: the whole method on cart-pole in one command, through the libraries.
 //!
 //! Train (csp-train's `Trainer`, the CPU setting, its progress bar) -> evaluate the deployed
-//! policy on the out-of-distribution test tasks (csp-train's `evaluate_tasks`, spec section 7)
+//! policy on the out-of-distribution test tasks (csp-train's `evaluate_tasks`; docs/method.md, "Evaluation")
 //! -> export every test task (csp-export's pipeline with its verification, via
 //! `csp_export::tasks`) -> run each exported formula through csp-runtime -> print.
 
@@ -34,7 +34,7 @@ Trains CSP on Cartpole-fl-ood and shows the formulas it found, one per test task
    its progress bar shows the gradient steps), into --out (default runs/quickstart): checkpoints,
    metrics.csv and plots, as `csp-train --env cartpole-fl-ood --out DIR` writes them;
 2. evaluates the deployed policy (mask p > 0.5, mean action) on the 10 out-of-distribution test
-   tasks with the protocol of spec section 7: two trajectories with z from the prior, then one
+   tasks with the evaluation protocol: two trajectories with z from the prior, then one
    with the posterior mean, whose return is the score (averaged over --eval-runs runs; the same
    numbers as `csp-train evaluate --run DIR --runs N`);
 3. exports every test task's policy with csp-export (pruned, simplified, verified against the

@@ -5,11 +5,11 @@
 //!
 //! * [`Actor::Symbolic`]: the mean is the symbolic network `f(s)` whose weights and paths come
 //!   from Phi(z), Psi(z) (or free parameters in single-task mode); sigma comes from a separate
-//!   MLP `F(s, z)` with two hidden layers of 64 that is never exported (spec sections 2, 3, 5).
+//!   MLP `F(s, z)` with two hidden layers of 64 that is never exported (docs/method.md).
 //! * [`Actor::Mlp`]: PEARL's actor, an MLP `(s, z) -> 300 -> 300 -> 300 -> (mean, log sigma)`
 //!   (the baseline), with PEARL's small penalties on the mean and log sigma.
 //!
-//! Mask modes (spec section 3): training uses the binary-concrete relaxation with `samples`
+//! Mask modes: training uses the binary-concrete relaxation with `samples`
 //! masks per task, `m = sigmoid((logit p + logistic noise) / tau)`; target actions and data
 //! collection use a Bernoulli(p) mask per task; deployment uses `p > 0.5`.
 
@@ -38,7 +38,7 @@ pub enum MaskMode {
     Deterministic,
 }
 
-/// Weights of the actor's regularisers (spec sections 1, 3 and 5).
+/// Weights of the actor's regularisers (docs/method.md, "One gradient step").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RegWeights {
     /// alpha_1, on the operator penalties.

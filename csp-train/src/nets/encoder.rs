@@ -1,4 +1,4 @@
-//! The PEARL context encoder (spec section 4).
+//! The PEARL context encoder (docs/method.md, "Context encoder").
 //!
 //! An MLP `ctx_dim -> 200 -> 200 -> 200 -> 2 * latent` maps each context transition
 //! `(s, a, r, s')` (`s'` left out for families where the dynamics do not change) to a Gaussian

@@ -1,4 +1,4 @@
-//! Data collection (spec section 6, PEARL's schedule): rollouts of the host-side policy into
+//! Data collection (PEARL's schedule; docs/method.md, "Data schedule"): rollouts of the host-side policy into
 //! the per-task RL and encoder buffers.
 //!
 //! `collect` runs whole episodes until at least the requested number of transitions is stored

@@ -1,4 +1,4 @@
-//! The evaluation protocol (spec section 7, as PEARL).
+//! The evaluation protocol (as PEARL; docs/method.md, "Evaluation").
 //!
 //! For each task: start with no context; run `n_prior` trajectories with z from the prior
 //! (resampled per trajectory), accumulating every transition as context; infer the posterior

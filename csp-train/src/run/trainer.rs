@@ -1,4 +1,4 @@
-//! The training loop: Algorithm 1 with PEARL's data schedule (spec section 6).
+//! The training loop: Algorithm 1 with PEARL's data schedule (docs/method.md, "Data schedule").
 //!
 //! ```text
 //! iteration 0 only: collect `initial_steps` per train task, z from the prior

@@ -1,4 +1,4 @@
-//! The temperature and sparsity schedules of spec section 3 (Algorithm 1, lines 3 and 18).
+//! The temperature and sparsity schedules (docs/method.md, "Schedules"; Algorithm 1, lines 3 and 18).
 
 /// The schedules' values at one iteration.
 #[derive(Clone, Copy, Debug, PartialEq)]

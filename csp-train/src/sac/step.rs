@@ -1,4 +1,4 @@
-//! One gradient step of CSP's soft actor-critic (spec sections 4 and 5, Algorithm 1 lines
+//! One gradient step of CSP's soft actor-critic (docs/method.md, "One gradient step"; Algorithm 1 lines
 //! 14-26), for a whole meta-batch at once.
 //!
 //! Order, as the authors' code: encode the context and sample z; compute the Bellman target

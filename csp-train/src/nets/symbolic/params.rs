@@ -1,10 +1,10 @@
 //! Where the symbolic network's weights, biases and path probabilities come from.
 //!
-//! * Contextual (CSP, spec section 3): the parameter generator Phi(z) — one ReLU MLP
+//! * Contextual (CSP; docs/method.md, "Generator, selector and masks"): the parameter generator Phi(z) — one ReLU MLP
 //!   `latent -> 64 -> 64 -> n_weights` and one `-> n_biases` per action dimension — and the
 //!   path selector Psi(z) — one MLP `latent -> 64 -> 64 -> n_weights` of scores per action
 //!   dimension, output bias initialised to 3.0. The probability of a path is `sigmoid(score)`.
-//! * Free (single-task mode, spec section 8): the weights, biases and scores are parameters
+//! * Free (single-task mode): the weights, biases and scores are parameters
 //!   themselves; scores start at 1, are clipped to `[0, 1]` after every step and are the
 //!   probabilities directly.
 //!
