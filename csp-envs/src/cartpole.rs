@@ -240,6 +240,12 @@ impl TaskFamily for CartpoleFamily {
         "cartpole-fl-ood"
     }
 
+    /// About 80 ns a step: threads cost more than they save (`cargo bench -p csp-envs --bench
+    /// vec_env`: 0.17x on two).
+    fn cheap_step(&self) -> bool {
+        true
+    }
+
     fn spec(&self) -> EnvSpec {
         spec()
     }

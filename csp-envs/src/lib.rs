@@ -106,6 +106,23 @@ impl EnvSpec {
             horizon: 200,
         }
     }
+
+    /// One observation called `obs_name` in `[-1, 1]`, one action in `[-1, 1]`, episodes of
+    /// `horizon` steps: the toy tasks tests of the learner build.
+    pub fn one_dimensional(name: &'static str, obs_name: &str, horizon: usize) -> Self {
+        Self {
+            name,
+            obs_dim: 1,
+            action_dim: 1,
+            obs_names: vec![obs_name.to_string()],
+            obs_latex: vec![obs_name.to_string()],
+            obs_low: vec![-1.0],
+            obs_high: vec![1.0],
+            action_low: vec![-1.0],
+            action_high: vec![1.0],
+            horizon,
+        }
+    }
 }
 
 /// One environment instance of a family.
@@ -225,8 +242,14 @@ pub trait TaskFamily: Send + Sync {
     /// A fresh environment instance (set a task before stepping it).
     fn make_env(&self) -> Result<Box<dyn Env>, EnvError>;
 
-    /// The spec's train and test tasks, deterministic in `seed`.
+    /// The family's train and test tasks, deterministic in `seed`.
     fn sample_tasks(&self, seed: u64) -> TaskSet;
+
+    /// Whether one step costs less than handing it to another thread (nanoseconds: cart-pole),
+    /// so [`vec_env::VecEnv`] steps this family on the calling thread by default.
+    fn cheap_step(&self) -> bool {
+        false
+    }
 }
 
 pub mod cartpole;

@@ -3,14 +3,17 @@
 //! [`VecEnv`] owns `n` instances and row-major buffers: observations `n * obs_dim`, rewards,
 //! terminated and truncated flags `n` each. [`VecEnv::step_all`] takes `n * action_dim`
 //! actions and steps every environment once on rayon's pool (in contiguous blocks of
-//! environments, four per thread; each block writes only its own rows, so no locking). There is no automatic
-//! reset: the collector decides when and with which seed an episode restarts
-//! ([`VecEnv::reset_one`]), as it also decides each episode's latent context.
+//! environments, four per thread; each block writes only its own rows, so no locking). There is
+//! no automatic reset: the caller decides when and with which seed an episode restarts
+//! ([`VecEnv::reset_one`], or [`VecEnv::step_or_reset`], which resets the marked environments
+//! instead of stepping them: Gymnasium's next-step autoreset, as Python's `csp.CspVectorEnv`
+//! uses it).
 //!
 //! Parallelism pays when a step costs microseconds (the lander, the MuJoCo families); a
-//! cart-pole step costs nanoseconds, less than handing work to another thread, so
-//! [`VecEnv::set_parallel`] can turn it off (`cargo bench -p csp-envs --bench vec_env`
-//! prints the speed-up per family).
+//! cart-pole step costs nanoseconds, less than handing work to another thread, so a family
+//! whose [`TaskFamily::cheap_step`] is true is stepped on the calling thread
+//! ([`VecEnv::set_parallel`] overrides; `cargo bench -p csp-envs --bench vec_env` prints the
+//! speed-up per family).
 
 use crate::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily};
 use rayon::prelude::*;
@@ -49,7 +52,8 @@ impl std::fmt::Debug for VecEnv {
 }
 
 impl VecEnv {
-    /// `n` fresh environments of `family` (each needs a task and a reset before stepping).
+    /// `n` fresh environments of `family` (each needs a task and a reset before stepping),
+    /// stepped in parallel unless the family's step is cheap.
     pub fn new(family: &dyn TaskFamily, n: usize) -> Result<Self, EnvError> {
         let spec = family.spec();
         let envs = (0..n)
@@ -70,7 +74,7 @@ impl VecEnv {
             ],
             spec,
             envs,
-            parallel: true,
+            parallel: !family.cheap_step(),
         })
     }
 
@@ -150,25 +154,61 @@ impl VecEnv {
 
     /// Steps every environment once with its row of `actions` (`len() * action_dim`).
     pub fn step_all(&mut self, actions: &[f64]) -> Result<StepBatch<'_>, EnvError> {
+        self.step_where(actions, None)
+    }
+
+    /// One call for every environment: environment `i` is reset with `seeds[i]` where
+    /// `reset[i]` is set (reward 0, neither flag), and stepped with its row of `actions`
+    /// otherwise. With `reset` the flags of the previous step, this is Gymnasium's next-step
+    /// autoreset.
+    pub fn step_or_reset(
+        &mut self,
+        actions: &[f64],
+        reset: &[bool],
+        seeds: &[u64],
+    ) -> Result<StepBatch<'_>, EnvError> {
+        self.check_len("reset", reset.len(), self.envs.len())?;
+        self.check_len("seeds", seeds.len(), self.envs.len())?;
+        self.step_where(actions, Some((reset, seeds)))
+    }
+
+    fn step_where(
+        &mut self,
+        actions: &[f64],
+        resets: Option<(&[bool], &[u64])>,
+    ) -> Result<StepBatch<'_>, EnvError> {
         let (d, a) = (self.spec.obs_dim, self.spec.action_dim);
         self.check_len("actions", actions.len(), self.envs.len() * a)?;
         let block = self.block();
+        let work = |i: usize, env: &mut Box<dyn Env>, obs: &mut [f64], act: &[f64]| match resets {
+            Some((reset, seeds)) if reset[i] => {
+                env.reset(seeds[i], obs);
+                StepResult {
+                    reward: 0.0,
+                    terminated: false,
+                    truncated: false,
+                }
+            }
+            _ => env.step(act, obs),
+        };
         let results = &mut self.results;
         if self.parallel {
             self.envs
                 .par_iter_mut()
                 .zip(self.obs.par_chunks_mut(d))
                 .zip(actions.par_chunks(a))
+                .enumerate()
                 .zip(results.par_iter_mut())
                 .with_min_len(block)
-                .for_each(|(((env, obs), act), r)| *r = env.step(act, obs));
+                .for_each(|((i, ((env, obs), act)), r)| *r = work(i, env, obs, act));
         } else {
             self.envs
                 .iter_mut()
                 .zip(self.obs.chunks_mut(d))
                 .zip(actions.chunks(a))
+                .enumerate()
                 .zip(results.iter_mut())
-                .for_each(|(((env, obs), act), r)| *r = env.step(act, obs));
+                .for_each(|((i, ((env, obs), act)), r)| *r = work(i, env, obs, act));
         }
         for (i, r) in self.results.iter().enumerate() {
             self.rewards[i] = r.reward;
@@ -251,6 +291,48 @@ mod tests {
             let d = spec.obs_dim;
             assert_eq!(&runs[0][2 * d..3 * d], &obs[..]);
         }
+    }
+
+    /// `step_or_reset` resets exactly the marked environments (as `reset_one` would, reward
+    /// 0 and no flags) and steps the others as `step_all` does, in parallel and serially.
+    #[test]
+    fn step_or_reset_resets_the_marked_and_steps_the_rest() {
+        let fam = family("lunarlander-params").unwrap();
+        let tasks = fam.sample_tasks(1).train;
+        let (n, a) = (4, fam.spec().action_dim);
+        let actions: Vec<f64> = (0..n * a).map(|k| 0.3 * k as f64 - 0.5).collect();
+        let reset = [false, true, false, true];
+        let seeds = [7, 8, 9, 10];
+        let mut outs = Vec::new();
+        for parallel in [true, false] {
+            let mut v = VecEnv::new(fam.as_ref(), n).unwrap();
+            v.set_parallel(parallel);
+            v.set_tasks(&tasks[..n]).unwrap();
+            v.reset_all(&[1, 2, 3, 4]).unwrap();
+            let mut plain = VecEnv::new(fam.as_ref(), n).unwrap();
+            plain.set_tasks(&tasks[..n]).unwrap();
+            plain.reset_all(&[1, 2, 3, 4]).unwrap();
+            let stepped = plain.step_all(&actions).unwrap().obs.to_vec();
+            let b = v.step_or_reset(&actions, &reset, &seeds).unwrap();
+            let d = fam.spec().obs_dim;
+            for i in 0..n {
+                let row = &b.obs[i * d..(i + 1) * d];
+                if reset[i] {
+                    let mut fresh = fam.make_env().unwrap();
+                    fresh.set_task(&tasks[i]).unwrap();
+                    let mut obs = vec![0.0; d];
+                    fresh.reset(seeds[i], &mut obs);
+                    assert_eq!(row, &obs[..], "env {i}");
+                    assert_eq!(b.rewards[i], 0.0);
+                    assert!(!b.terminated[i] && !b.truncated[i]);
+                } else {
+                    assert_eq!(row, &stepped[i * d..(i + 1) * d], "env {i}");
+                    assert_ne!(b.rewards[i], 0.0);
+                }
+            }
+            outs.push(b.obs.to_vec());
+        }
+        assert_eq!(outs[0], outs[1]);
     }
 
     #[test]

@@ -7,6 +7,7 @@
 
 use crate::export::TaskInput;
 use anyhow::{Context, Result, bail};
+use candle_core::Device;
 use csp_train::CspModel;
 use csp_train::checkpoint::model_file;
 use csp_train::inference::context::{ContextFile, collect_context};
@@ -120,6 +121,41 @@ pub fn resolve_model(ctx_path: &Path, ctx: &ContextFile) -> Result<ResolvedModel
 /// Reads a context file (csp-train's loader: header, family, sizes, finite values).
 pub fn load_context(path: &Path) -> Result<ContextFile> {
     ContextFile::load(path)
+}
+
+/// A context file opened for export: the model it belongs to, loaded, and the task's input.
+#[derive(Debug)]
+pub struct OpenedContext {
+    pub model: CspModel,
+    pub input: TaskInput,
+    /// How the model was found (`given`, or [`ResolvedModel::how`]).
+    pub how: &'static str,
+    /// [`ResolvedModel::mismatch`]: the model found is not the one the context was collected
+    /// with.
+    pub mismatch: Option<String>,
+}
+
+/// Reads the context file at `ctx_path`, loads `model` (or the model the context names, found
+/// by [`resolve_model`]) on `dev`, checks that they fit and computes z: everything before the
+/// pipeline, for `csp-export --task` and Python's `csp.export` alike.
+pub fn open_context(ctx_path: &Path, model: Option<&Path>, dev: &Device) -> Result<OpenedContext> {
+    let ctx = load_context(ctx_path)?;
+    let (model_path, how, mismatch) = match model {
+        Some(p) => (p.to_path_buf(), "given", None),
+        None => {
+            let found = resolve_model(ctx_path, &ctx)?;
+            (found.path, found.how, found.mismatch)
+        }
+    };
+    let model = CspModel::load(&model_path, dev)
+        .with_context(|| format!("model {}", model_path.display()))?;
+    let input = task_input(&model, &ctx, &ctx_path.display().to_string())?;
+    Ok(OpenedContext {
+        model,
+        input,
+        how,
+        mismatch,
+    })
 }
 
 /// Checks `ctx` against `model` and computes z; `ctx_name` prefixes the errors.

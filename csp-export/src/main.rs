@@ -338,20 +338,17 @@ fn run(args: &Args) -> Result<(), Failure> {
         return all_test_tasks(args, &dev, format, &opts, &print_opts);
     }
     let ctx_path = args.task.as_deref().expect("clap requires --task");
-    let ctx = context::load_context(ctx_path).map_err(Failure::input)?;
-    let (model_path, how) = match &args.model {
-        Some(p) => (p.clone(), "given by --model"),
-        None => {
-            let found = context::resolve_model(ctx_path, &ctx).map_err(Failure::input)?;
-            if let Some(w) = &found.mismatch {
-                eprintln!("csp-export: warning: {w}");
-            }
-            (found.path, found.how)
-        }
+    let opened =
+        context::open_context(ctx_path, args.model.as_deref(), &dev).map_err(Failure::input)?;
+    if let Some(w) = &opened.mismatch {
+        eprintln!("csp-export: warning: {w}");
+    }
+    let (model, input) = (opened.model, opened.input);
+    let how = if args.model.is_some() {
+        "given by --model"
+    } else {
+        opened.how
     };
-    let model = load_model(&model_path, &dev)?;
-    let input = context::task_input(&model, &ctx, &ctx_path.display().to_string())
-        .map_err(Failure::input)?;
     let exported = export_task(&model, &input, &opts)
         .map_err(|e| export_failure(e, &ctx_path.display().to_string()))?;
     let text = render(&exported, format, &print_opts);

@@ -75,19 +75,7 @@ impl Env {
     /// The spaces and names: a dict of `name`, `obs_dim`, `action_dim`, `obs_names`,
     /// `obs_low`, `obs_high`, `action_low`, `action_high`, `horizon`.
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let stepper = self.lock();
-        let s = stepper.env.spec();
-        let d = PyDict::new(py);
-        d.set_item("name", s.name)?;
-        d.set_item("obs_dim", s.obs_dim)?;
-        d.set_item("action_dim", s.action_dim)?;
-        d.set_item("obs_names", s.obs_names.clone())?;
-        d.set_item("obs_low", s.obs_low.clone())?;
-        d.set_item("obs_high", s.obs_high.clone())?;
-        d.set_item("action_low", s.action_low.clone())?;
-        d.set_item("action_high", s.action_high.clone())?;
-        d.set_item("horizon", s.horizon)?;
-        Ok(d)
+        spec_dict(py, self.lock().env.spec())
     }
 
     /// Starts an episode from the state `seed` draws; returns the observation.
@@ -127,25 +115,31 @@ impl Env {
 }
 
 /// Environments of one family, one per task, stepped together: one call per step for all of
-/// them, no Python per environment. Environments that ended in the previous step are reset
-/// instead of stepped (Gymnasium's next-step autoreset), each with the seed the caller gives.
+/// them, no Python per environment (csp-envs' `VecEnv`, on threads unless the family's step is
+/// cheap). Environments that ended in the previous step are reset instead of stepped
+/// (Gymnasium's next-step autoreset), each with the seed the caller gives.
 #[pyclass(module = "csp")]
-pub struct VecEnv(Mutex<VecStepper>);
-
-struct VecStepper {
-    envs: Vec<Box<dyn csp_envs::Env>>,
-    obs_dim: usize,
-    action_dim: usize,
-    obs: Vec<f64>,
-    rewards: Vec<f64>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-}
+pub struct VecEnv(Mutex<csp_envs::vec_env::VecEnv>);
 
 impl VecEnv {
-    fn lock(&self) -> std::sync::MutexGuard<'_, VecStepper> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, csp_envs::vec_env::VecEnv> {
         self.0.lock().unwrap_or_else(|e| e.into_inner())
     }
+}
+
+/// An environment's spec as the dict `Env.spec()` and `VecEnv.spec()` return.
+fn spec_dict<'py>(py: Python<'py>, s: &csp_envs::EnvSpec) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("name", s.name)?;
+    d.set_item("obs_dim", s.obs_dim)?;
+    d.set_item("action_dim", s.action_dim)?;
+    d.set_item("obs_names", s.obs_names.clone())?;
+    d.set_item("obs_low", s.obs_low.clone())?;
+    d.set_item("obs_high", s.obs_high.clone())?;
+    d.set_item("action_low", s.action_low.clone())?;
+    d.set_item("action_high", s.action_high.clone())?;
+    d.set_item("horizon", s.horizon)?;
+    Ok(d)
 }
 
 /// A 1-D array argument of length `n`, or an error naming it.
@@ -173,28 +167,24 @@ impl VecEnv {
             return Err(PyValueError::new_err("tasks: at least one task is needed"));
         }
         let fam = csp_envs::family(family).map_err(env_error)?;
-        let mut envs = Vec::with_capacity(tasks.len());
-        for t in &tasks {
-            let mut env = fam.make_env().map_err(env_error)?;
-            env.set_task(&parse_task(t)?).map_err(env_error)?;
-            envs.push(env);
-        }
-        let spec = fam.spec();
-        let n = envs.len();
-        Ok(Self(Mutex::new(VecStepper {
-            envs,
-            obs_dim: spec.obs_dim,
-            action_dim: spec.action_dim,
-            obs: vec![0.0; n * spec.obs_dim],
-            rewards: vec![0.0; n],
-            terminated: vec![false; n],
-            truncated: vec![false; n],
-        })))
+        let tasks = tasks
+            .iter()
+            .map(|t| parse_task(t))
+            .collect::<PyResult<Vec<_>>>()?;
+        let mut envs =
+            csp_envs::vec_env::VecEnv::new(fam.as_ref(), tasks.len()).map_err(env_error)?;
+        envs.set_tasks(&tasks).map_err(env_error)?;
+        Ok(Self(Mutex::new(envs)))
     }
 
     /// Number of environments.
     fn __len__(&self) -> usize {
-        self.lock().envs.len()
+        self.lock().len()
+    }
+
+    /// The family's spaces and names, as `Env.spec()` gives them.
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        spec_dict(py, self.lock().spec())
     }
 
     /// Resets environment `i` with `seeds[i]`; returns the `(N, obs_dim)` observations.
@@ -203,15 +193,12 @@ impl VecEnv {
         py: Python<'py>,
         seeds: PyReadonlyArray1<'py, u64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let mut s = self.lock();
-        let VecStepper {
-            envs, obs, obs_dim, ..
-        } = &mut *s;
-        let seeds = row("seeds", &seeds, envs.len())?;
-        for ((env, o), &seed) in envs.iter_mut().zip(obs.chunks_mut(*obs_dim)).zip(seeds) {
-            env.reset(seed, o);
-        }
-        obs.to_pyarray(py).reshape([envs.len(), *obs_dim])
+        let mut guard = self.lock();
+        let envs = &mut *guard;
+        let (n, d) = (envs.len(), envs.spec().obs_dim);
+        let seeds = row("seeds", &seeds, n)?;
+        let obs = py.detach(|| envs.reset_all(seeds)).map_err(env_error)?;
+        obs.to_pyarray(py).reshape([n, d])
     }
 
     /// One step of every environment: row `i` of `actions` (`(N, action_dim)`) steps
@@ -231,10 +218,9 @@ impl VecEnv {
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyArray1<bool>>,
     )> {
-        let mut s = self.lock();
-        let st = &mut *s;
-        let n = st.envs.len();
-        let (d, a) = (st.obs_dim, st.action_dim);
+        let mut guard = self.lock();
+        let envs = &mut *guard;
+        let (n, d, a) = (envs.len(), envs.spec().obs_dim, envs.spec().action_dim);
         if actions.shape() != [n, a] {
             return Err(PyValueError::new_err(format!(
                 "actions of shape {:?}, expected ({n}, {a})",
@@ -243,27 +229,14 @@ impl VecEnv {
         }
         let acts = actions.as_slice()?;
         let (reset, seeds) = (row("reset", &reset, n)?, row("seeds", &seeds, n)?);
-        py.detach(|| {
-            for (i, env) in st.envs.iter_mut().enumerate() {
-                let o = &mut st.obs[i * d..(i + 1) * d];
-                if reset[i] {
-                    env.reset(seeds[i], o);
-                    st.rewards[i] = 0.0;
-                    st.terminated[i] = false;
-                    st.truncated[i] = false;
-                } else {
-                    let r = env.step(&acts[i * a..(i + 1) * a], o);
-                    st.rewards[i] = r.reward;
-                    st.terminated[i] = r.terminated;
-                    st.truncated[i] = r.truncated;
-                }
-            }
-        });
+        let b = py
+            .detach(|| envs.step_or_reset(acts, reset, seeds))
+            .map_err(env_error)?;
         Ok((
-            st.obs.to_pyarray(py).reshape([n, d])?,
-            st.rewards.to_pyarray(py),
-            st.terminated.to_pyarray(py),
-            st.truncated.to_pyarray(py),
+            b.obs.to_pyarray(py).reshape([n, d])?,
+            b.rewards.to_pyarray(py),
+            b.terminated.to_pyarray(py),
+            b.truncated.to_pyarray(py),
         ))
     }
 }

@@ -10,7 +10,7 @@
 
 use crate::Policy;
 use anyhow::{Context, Result, anyhow};
-use csp_export::context::{load_context, resolve_model, task_input};
+use csp_export::context::{open_context, task_input};
 use csp_export::export::{Digits, export_task};
 use csp_export::tasks::{cli_default_options, label, test_task_context};
 use csp_runtime::Policy as RtPolicy;
@@ -68,21 +68,11 @@ fn run(
     seed: u64,
 ) -> Result<(RtPolicy, Option<String>)> {
     let dev = candle_core::Device::Cpu;
-    let load = |path: &PathBuf| {
-        CspModel::load(path, &dev).with_context(|| format!("model {}", path.display()))
-    };
-    let (model, ctx, name, warning) = match source {
+    let (model, input, name, warning) = match source {
         Source::File(path) => {
-            let ctx = load_context(&path)?;
-            let (model_path, warning) = match model {
-                Some(m) => (m, None),
-                None => {
-                    let found = resolve_model(&path, &ctx)?;
-                    (found.path, found.mismatch)
-                }
-            };
-            let model = load(&model_path)?;
-            (model, ctx, path.display().to_string(), warning)
+            let opened = open_context(&path, model.as_deref(), &dev)?;
+            let name = path.display().to_string();
+            (opened.model, opened.input, name, opened.mismatch)
         }
         Source::TestTask(k) => {
             let path = model.ok_or_else(|| {
@@ -90,12 +80,13 @@ fn run(
                     "model: a test task's index needs the model (a run directory or model file)"
                 )
             })?;
-            let model = load(&path)?;
+            let model =
+                CspModel::load(&path, &dev).with_context(|| format!("model {}", path.display()))?;
             let ctx = test_task_context(&model, k, seed, &path.display().to_string())?;
-            (model, ctx, label(k), None)
+            let input = task_input(&model, &ctx, &label(k))?;
+            (model, input, label(k), None)
         }
     };
-    let input = task_input(&model, &ctx, &name)?;
     let mut opts = cli_default_options(digits);
     opts.rollouts.seed = seed;
     let exported = export_task(&model, &input, &opts).map_err(|e| anyhow!("{name}: {e}"))?;

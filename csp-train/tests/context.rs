@@ -25,18 +25,7 @@ struct SignEnv {
 }
 
 fn sign_spec() -> EnvSpec {
-    EnvSpec {
-        name: "sign",
-        obs_dim: 1,
-        action_dim: 1,
-        obs_names: vec!["x".into()],
-        obs_latex: vec!["x".into()],
-        obs_low: vec![-1.0],
-        obs_high: vec![1.0],
-        action_low: vec![-1.0],
-        action_high: vec![1.0],
-        horizon: 10,
-    }
+    EnvSpec::one_dimensional("sign", "x", 10)
 }
 
 impl Env for SignEnv {

@@ -20,18 +20,7 @@ struct TargetEnv {
 }
 
 fn target_spec() -> EnvSpec {
-    EnvSpec {
-        name: "target",
-        obs_dim: 1,
-        action_dim: 1,
-        obs_names: vec!["c".into()],
-        obs_latex: vec!["c".into()],
-        obs_low: vec![-1.0],
-        obs_high: vec![1.0],
-        action_low: vec![-1.0],
-        action_high: vec![1.0],
-        horizon: 10,
-    }
+    EnvSpec::one_dimensional("target", "c", 10)
 }
 
 impl Env for TargetEnv {

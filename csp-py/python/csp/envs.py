@@ -105,7 +105,7 @@ class CspVectorEnv(gym.vector.VectorEnv):
         self.tasks = task_list
         self.num_envs = len(task_list)
         self._env = _csp.VecEnv(family, [json.dumps(t) for t in task_list])
-        spec = _csp.Env(family, json.dumps(task_list[0])).spec()
+        spec = self._env.spec()
         self.single_observation_space = gym.spaces.Box(
             np.array(spec["obs_low"]), np.array(spec["obs_high"]), dtype=np.float64
         )

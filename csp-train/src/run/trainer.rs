@@ -688,20 +688,29 @@ impl Trainer {
     /// Writes the current model as the selected one (`state.best`).
     fn save_best(&mut self) -> Result<PathBuf> {
         let best = self.state.best.clone().expect("set by the caller");
-        checkpoint::save_best(
-            &self.run_dir,
-            &CheckpointData {
-                config: &self.cfg,
-                obs_dim: self.spec.obs_dim,
-                action_dim: self.spec.action_dim,
-                tasks: &self.tasks,
-                model: self.learner.ps.to_host("")?,
-                optim: HostTensors::default(),
-                replay: HostTensors::default(),
-                state: self.state.clone(),
-            },
-            &best,
-        )
+        let model = self.learner.ps.to_host("")?;
+        let data = self.checkpoint_data(model, HostTensors::default(), HostTensors::default());
+        checkpoint::save_best(&self.run_dir, &data, &best)
+    }
+
+    /// What a checkpoint holds: the run's configuration, sizes, tasks and state with these
+    /// tensors.
+    fn checkpoint_data(
+        &self,
+        model: HostTensors,
+        optim: HostTensors,
+        replay: HostTensors,
+    ) -> CheckpointData<'_> {
+        CheckpointData {
+            config: &self.cfg,
+            obs_dim: self.spec.obs_dim,
+            action_dim: self.spec.action_dim,
+            tasks: &self.tasks,
+            model,
+            optim,
+            replay,
+            state: self.state.clone(),
+        }
     }
 
     /// Writes a checkpoint of the current state (after verifying every parameter is finite).
@@ -737,20 +746,8 @@ impl Trainer {
         .into_iter()
         .map(|(k, r)| (k.to_string(), RngState::of(r)))
         .collect();
-        checkpoint::save(
-            &self.run_dir,
-            &CheckpointData {
-                config: &self.cfg,
-                obs_dim: self.spec.obs_dim,
-                action_dim: self.spec.action_dim,
-                tasks: &self.tasks,
-                model,
-                optim,
-                replay,
-                state: self.state.clone(),
-            },
-            self.cfg.keep_checkpoints,
-        )
+        let data = self.checkpoint_data(model, optim, replay);
+        checkpoint::save(&self.run_dir, &data, self.cfg.keep_checkpoints)
     }
 }
 
