@@ -13,7 +13,7 @@
    `torch.inference_mode()`, both on the same batch and on one thread, as `act` runs.
 
     target/py/venv/bin/pip install "gymnasium[mujoco]==1.4.0" mujoco==3.17.0 box2d==2.3.10 torch
-    target/py/venv/bin/python csp-py/tools/bench.py [--rounds 7] [--round-ms 300]
+    target/py/venv/bin/python csp-py/tools/bench.py [--rounds 7] [--round-ms 300] [--only vector]
 
 (`bash csp-py/tools/test.sh` makes target/py/venv with csp installed.) Families whose Gymnasium
 environment cannot be made (a missing extra) are reported as such.
@@ -193,10 +193,16 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--round-ms", type=float, default=300.0)
+    p.add_argument(
+        "--only",
+        choices=["envs", "vector", "policies"],
+        help="run one section (default: all three)",
+    )
     args = p.parse_args()
-    bench_envs(args)
-    bench_vector(args)
-    bench_policies(args)
+    sections = {"envs": bench_envs, "vector": bench_vector, "policies": bench_policies}
+    for name, bench in sections.items():
+        if args.only in (None, name):
+            bench(args)
 
 
 if __name__ == "__main__":
