@@ -64,8 +64,8 @@ pub fn run() -> ! {
     functions::run_all(&meter);
     println!(
         "heap: at most {} of {} bytes used",
-        heap::peak(),
-        heap::ARENA
+        heap::HEAP.peak(),
+        heap::HEAP.capacity()
     );
     println!("m4f-bench: done");
     semihosting::exit_success()

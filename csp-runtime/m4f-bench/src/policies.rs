@@ -114,7 +114,7 @@ fn bench<const N: usize, const A: usize>(
     let obs32: Vec<[f32; N]> = obs64.iter().map(|o| o.map(|v| v as f32)).collect();
 
     // Parsing allocates; every parse's memory is handed back before the next one.
-    let mark = heap::mark();
+    let mark = heap::HEAP.mark();
     let texts = [text];
     let parse = meter.per_call_minus(
         &texts,
@@ -122,12 +122,12 @@ fn bench<const N: usize, const A: usize>(
         |t| {
             core::mem::forget(black_box(Policy::parse(black_box(t))));
             // SAFETY: the parse result was forgotten, nothing allocated since `mark` is used.
-            unsafe { heap::release_to(mark) };
+            unsafe { heap::HEAP.release_to(mark) };
         },
         |t| {
             black_box(t);
             // SAFETY: nothing was allocated since `mark`.
-            unsafe { heap::release_to(mark) };
+            unsafe { heap::HEAP.release_to(mark) };
         },
     );
     println!("{name} parse: {parse:.1} instructions per call");

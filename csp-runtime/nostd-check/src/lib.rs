@@ -5,9 +5,6 @@
 //! compiles and links its own panic handler and allocator (see `Cargo.toml`).
 #![no_std]
 
-use core::alloc::{GlobalAlloc, Layout};
-use core::cell::UnsafeCell;
-use core::sync::atomic::{AtomicUsize, Ordering};
 use csp_runtime::Policy;
 
 #[panic_handler]
@@ -15,44 +12,16 @@ fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
     loop {}
 }
 
-/// A bump allocator over a static arena (memory is never reused: enough for a check).
-struct Bump {
-    arena: UnsafeCell<[u8; ARENA]>,
-    next: AtomicUsize,
-}
+#[path = "../../../build-support/bump_heap.rs"]
+#[allow(
+    dead_code,
+    reason = "the check needs only the allocator, not its rewind and peak"
+)]
+mod bump;
 
-const ARENA: usize = 64 * 1024;
-
-// SAFETY: the arena is only handed out in disjoint pieces, claimed atomically through `next`.
-unsafe impl Sync for Bump {}
-
-// SAFETY: every returned block lies inside the arena, is aligned as asked, and is never handed
-// out twice; `dealloc` does nothing, which is allowed.
-unsafe impl GlobalAlloc for Bump {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let base = self.arena.get() as usize;
-        let mut start = 0;
-        let claimed = self
-            .next
-            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |next| {
-                start = (base + next).next_multiple_of(layout.align()) - base;
-                let end = start.checked_add(layout.size())?;
-                (end <= ARENA).then_some(end)
-            });
-        match claimed {
-            Ok(_) => self.arena.get().cast::<u8>().wrapping_add(start),
-            Err(_) => core::ptr::null_mut(),
-        }
-    }
-
-    unsafe fn dealloc(&self, _ptr: *mut u8, _layout: Layout) {}
-}
-
+/// The allocator (memory is never reused: enough for a check).
 #[global_allocator]
-static ALLOCATOR: Bump = Bump {
-    arena: UnsafeCell::new([0; ARENA]),
-    next: AtomicUsize::new(0),
-};
+static ALLOCATOR: bump::Bump<{ 64 * 1024 }> = bump::Bump::new();
 
 const TEXT: &str = "version: 1
 obs x0: pole_angle in [-0.42, 0.42]
