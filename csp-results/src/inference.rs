@@ -116,10 +116,6 @@ pub fn find<'a>(rows: &'a [Timing], family: &str, variant: &str) -> Option<&'a T
 
 #[cfg(test)]
 mod tests {
-    #[allow(
-        unused_imports,
-        reason = "benches/inference.rs includes this file too; without a test harness the tests vanish"
-    )]
     use super::*;
 
     #[test]
