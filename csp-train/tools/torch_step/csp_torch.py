@@ -1,8 +1,8 @@
 """Shared pieces of the PyTorch reference of csp-train's gradient step.
 
-The operator set, architecture A and the operator constants are read from csp-runtime's Rust
-source (`csp-runtime/src/ops.rs`, `csp-runtime/src/arch.rs`) rather than restated here, so the
-one definition stays in the runtime. The step's hyper-parameters come from
+The operator set and architecture A are read from csp-runtime's Rust source
+(`csp-runtime/src/ops.rs`, `csp-runtime/src/arch.rs`), the operator constants from the kernels'
+(`csp-kernels/src/lib.rs`), rather than restated here, so the one definition stays there. The step's hyper-parameters come from
 `csp-train show-config --setting paper` (a TOML file, see `compare.py`) or from the built-in
 paper numbers below, which mirror `csp-train/src/config.rs::family_defaults`.
 
@@ -39,15 +39,18 @@ def _read(rel):
 
 
 def runtime_ops():
-    """`({name: arity}, {CONSTANT: value})` from csp-runtime/src/ops.rs."""
+    """`({name: arity}, {CONSTANT: value})`: the operator table of csp-runtime/src/ops.rs and
+    the constants of csp-kernels/src/lib.rs."""
     text = _read("csp-runtime/src/ops.rs")
-    consts = {k: float(v) for k, v in re.findall(r"pub const (\w+): f64 = ([-\d.e]+);", text)}
+    kernels = _read("csp-kernels/src/lib.rs")
+    consts = {k: float(v) for k, v in re.findall(r"pub const (\w+): f64 = ([-\d.e]+);", kernels)}
     # The operator table: `OpInfo { name: "mul", arity: 2, ... }` rows.
     arity = {name: int(n) for name, n in re.findall(r'name: "(\w+)",\s*arity: (\d+),', text)}
     need = {"MUL_CLAMP", "DIV_MIN_DENOMINATOR", "EXP_MIN", "EXP_MAX", "LOG_MIN"}
     if not need <= consts.keys() or len(arity) < 8:
         raise SystemExit(
-            f"csp-runtime/src/ops.rs: expected constants {sorted(need)} and 8 operator arities "
+            f"expected constants {sorted(need)} in csp-kernels/src/lib.rs and 8 operator arities "
+            "in csp-runtime/src/ops.rs "
             "(the operator table's `name: ..., arity: ...` rows), "
             f"found {sorted(consts)} and {arity}"
         )
