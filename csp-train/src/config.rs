@@ -360,14 +360,15 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
 /// This project's CPU settings (reasoning in the crate README): fewer gradient steps per
 /// iteration, fewer iterations, smaller critics and encoder, schedules shortened to match.
 fn apply_cpu_setting(c: &mut TrainConfig) {
+    // Every family: two hidden layers of 128 for the critics and the encoder, batches of 128.
+    c.critic_hidden = vec![128, 128];
+    c.encoder_hidden = vec![128, 128];
+    c.batch_size = 128;
     match c.env.as_str() {
         "cartpole-fl-ood" => {
             c.iterations = 40;
             c.train_steps_per_iteration = 250;
-            c.critic_hidden = vec![128, 128];
-            c.encoder_hidden = vec![128, 128];
             c.meta_batch = 10;
-            c.batch_size = 128;
             c.schedule_iterations = 25;
         }
         "lunarlander-params" => {
@@ -376,9 +377,6 @@ fn apply_cpu_setting(c: &mut TrainConfig) {
             c.initial_steps = 2000;
             c.prior_steps = 1000;
             c.posterior_steps = 1000;
-            c.critic_hidden = vec![128, 128];
-            c.encoder_hidden = vec![128, 128];
-            c.batch_size = 128;
             c.schedule_iterations = 30;
         }
         _ => {
@@ -387,9 +385,6 @@ fn apply_cpu_setting(c: &mut TrainConfig) {
             // 30 x 200 steps keeps every family within an hour on two cores.
             c.iterations = 30;
             c.train_steps_per_iteration = 200;
-            c.critic_hidden = vec![128, 128];
-            c.encoder_hidden = vec![128, 128];
-            c.batch_size = 128;
             c.schedule_iterations = 20;
         }
     }
