@@ -40,7 +40,12 @@ flags() {
 
 cargo xtask mujoco
 cargo build --release -p csp-train --features mujoco
-bin=target/release/csp-train
+# A private copy: a later build without the `mujoco` feature (any `cargo bench -p csp-train`)
+# replaces target/release/csp-train, and the ablation at the end must run the same binary.
+mkdir -p "$ROOT/.bin"
+bin=$ROOT/.bin/csp-train-$$
+cp target/release/csp-train "$bin"
+trap 'rm -f "$bin"' EXIT
 
 # The family's CPU-setting gradient steps per iteration, from the trainer's own defaults.
 steps_per_iteration() {
