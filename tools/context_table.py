@@ -15,6 +15,7 @@ both roots is counted once, from the first.
 import json
 import math
 import pathlib
+import re
 import sys
 from collections import defaultdict
 
@@ -32,14 +33,13 @@ def gap(g):
     return f"{g['mean']:+.1f} ± {g['se']:.1f}"
 
 
-FAMILIES = [
-    "cartpole-fl-ood",
-    "lunarlander-params",
-    "hopper-params",
-    "walker2d-params",
-    "invdoublependulum-params",
-    "cheetah-vel-ood",
-]
+def family_names():
+    """The registry's family names, read from csp-envs (`FAMILY_NAMES`), their one home."""
+    src = (pathlib.Path(__file__).resolve().parents[1] / "csp-envs/src/lib.rs").read_text()
+    block = re.search(r"pub const FAMILY_NAMES: \[&str; \d+\] = \[(.*?)\];", src, re.S)
+    if block is None:
+        sys.exit("csp-envs/src/lib.rs: FAMILY_NAMES not found")
+    return re.findall(r'"([^"]+)"', block.group(1))
 
 
 def ablations(root):
@@ -48,7 +48,7 @@ def ablations(root):
         yield f.parts[-4], f.parts[-3], f.parts[-2], f
     for f in sorted(root.glob("*-seed*/ablation.json")):
         name, seed = f.parent.name.rsplit("-", 1)
-        family = next((fam for fam in FAMILIES if name.startswith(fam)), None)
+        family = next((fam for fam in family_names() if name.startswith(fam)), None)
         if family is not None:
             variant = name[len(family) + 1 :] or "encoder"
             yield family, variant, seed, f
