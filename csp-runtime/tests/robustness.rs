@@ -150,7 +150,7 @@ fn pathological_shapes_are_fast_errors_or_fast_successes() {
     let head = "version: 1\nobs x0\nobs x1\n";
     let wide = format!("{head}a0 = tanh({}x0)\n", "x1 + ".repeat(20_000));
     assert!(Policy::parse(&wide).is_ok());
-    // Repeated scaling of a wide sum is bounded work (see `MAX_WORK` in text/parse.rs).
+    // Repeated scaling of a wide sum is bounded work (see `MAX_WORK` in text/parse/expr.rs).
     let scaled = format!(
         "{head}a0 = tanh(({}x0){})\n",
         "x1 + ".repeat(20_000),
