@@ -123,13 +123,19 @@ pub fn load_context(path: &Path) -> Result<ContextFile> {
     ContextFile::load(path)
 }
 
+/// Loads the model at `path` (a run directory, checkpoint directory or model file) on `dev`;
+/// the error names the path.
+pub fn load_model(path: &Path, dev: &Device) -> Result<CspModel> {
+    CspModel::load(path, dev).with_context(|| format!("model {}", path.display()))
+}
+
 /// A context file opened for export: the model it belongs to, loaded, and the task's input.
 #[derive(Debug)]
 pub struct OpenedContext {
     pub model: CspModel,
     pub input: TaskInput,
-    /// How the model was found (`given`, or [`ResolvedModel::how`]).
-    pub how: &'static str,
+    /// How the model was found ([`ResolvedModel::how`]); `None` when the caller named it.
+    pub how: Option<&'static str>,
     /// [`ResolvedModel::mismatch`]: the model found is not the one the context was collected
     /// with.
     pub mismatch: Option<String>,
@@ -141,14 +147,13 @@ pub struct OpenedContext {
 pub fn open_context(ctx_path: &Path, model: Option<&Path>, dev: &Device) -> Result<OpenedContext> {
     let ctx = load_context(ctx_path)?;
     let (model_path, how, mismatch) = match model {
-        Some(p) => (p.to_path_buf(), "given", None),
+        Some(p) => (p.to_path_buf(), None, None),
         None => {
             let found = resolve_model(ctx_path, &ctx)?;
-            (found.path, found.how, found.mismatch)
+            (found.path, Some(found.how), found.mismatch)
         }
     };
-    let model = CspModel::load(&model_path, dev)
-        .with_context(|| format!("model {}", model_path.display()))?;
+    let model = load_model(&model_path, dev)?;
     let input = task_input(&model, &ctx, &ctx_path.display().to_string())?;
     Ok(OpenedContext {
         model,

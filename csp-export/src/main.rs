@@ -344,11 +344,7 @@ fn run(args: &Args) -> Result<(), Failure> {
         eprintln!("csp-export: warning: {w}");
     }
     let (model, input) = (opened.model, opened.input);
-    let how = if args.model.is_some() {
-        "given by --model"
-    } else {
-        opened.how
-    };
+    let how = opened.how.unwrap_or("given by --model");
     let exported = export_task(&model, &input, &opts)
         .map_err(|e| export_failure(e, &ctx_path.display().to_string()))?;
     let text = render(&exported, format, &print_opts);
@@ -389,9 +385,7 @@ fn to_format(f: FormatArg) -> Format {
 }
 
 fn load_model(path: &Path, dev: &candle_core::Device) -> Result<CspModel, Failure> {
-    CspModel::load(path, dev)
-        .with_context(|| format!("model {}", path.display()))
-        .map_err(Failure::input)
+    context::load_model(path, dev).map_err(Failure::input)
 }
 
 fn render(e: &Exported, format: Format, opts: &PrintOptions) -> String {

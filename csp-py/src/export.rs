@@ -9,12 +9,11 @@
 //! seeded by `seed + k`). The model runs on the CPU; the GIL is released while it does.
 
 use crate::Policy;
-use anyhow::{Context, Result, anyhow};
-use csp_export::context::{open_context, task_input};
+use anyhow::{Result, anyhow};
+use csp_export::context::{load_model, open_context, task_input};
 use csp_export::export::{Digits, export_task};
 use csp_export::tasks::{cli_default_options, label, test_task_context};
 use csp_runtime::Policy as RtPolicy;
-use csp_train::CspModel;
 use pyo3::exceptions::{PyTypeError, PyUserWarning, PyValueError};
 use pyo3::prelude::*;
 use std::path::PathBuf;
@@ -80,8 +79,7 @@ fn run(
                     "model: a test task's index needs the model (a run directory or model file)"
                 )
             })?;
-            let model =
-                CspModel::load(&path, &dev).with_context(|| format!("model {}", path.display()))?;
+            let model = load_model(&path, &dev)?;
             let ctx = test_task_context(&model, k, seed, &path.display().to_string())?;
             let input = task_input(&model, &ctx, &label(k))?;
             (model, input, label(k), None)
