@@ -10,7 +10,7 @@
 //!
 //! Text uses the DejaVu Sans font csp-train embeds (`csp-train/assets/`).
 
-use super::runs::setting_name;
+use crate::runs::setting_name;
 use anyhow::Result;
 use csp_train::config::{PolicyKind, Setting};
 use csp_train::run::metrics::Metrics;

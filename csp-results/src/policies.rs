@@ -9,7 +9,7 @@
 //! middle for an even count), so the timed formula is a typical one of that run, not the
 //! smallest. The choice is written into the registry (run, test task, FLOPs).
 
-use super::summary::{RunSummary, export_path};
+use crate::summary::{RunSummary, export_path};
 use anyhow::{Context, Result, anyhow};
 use csp_export::print::{Format, rust::RustOptions};
 use csp_train::config::{PolicyKind, Setting};

@@ -11,8 +11,8 @@
 //! recorded runs together with new ones, a live run superseding the record of the same
 //! family, setting, actor and seed.
 
-use super::runs::{self, policy_name, setting_name};
-use super::summary::{EXPORT_DIR, RunSummary, SUMMARY_FILE, export_path};
+use crate::runs::{self, policy_name, setting_name};
+use crate::summary::{EXPORT_DIR, RunSummary, SUMMARY_FILE, export_path};
 use anyhow::{Context, Result};
 use csp_train::support::fsutil::write_atomic;
 use std::path::{Path, PathBuf};

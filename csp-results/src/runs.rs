@@ -9,7 +9,7 @@
 //! kept next to the results, so the table can be rebuilt once the run itself is gone. It is
 //! read like a run, its checkpoint and iterations coming from its summary.
 
-use super::summary::{RunSummary, SUMMARY_FILE};
+use crate::summary::{RunSummary, SUMMARY_FILE};
 use anyhow::{Context, Result, bail};
 use csp_train::config::{PolicyKind, Setting, TrainConfig};
 use std::path::{Path, PathBuf};

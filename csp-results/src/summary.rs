@@ -23,7 +23,7 @@
 //! A summary is current when it names the run's newest checkpoint and was made with the same
 //! options; otherwise it is recomputed.
 
-use super::runs::{Run, policy_name};
+use crate::runs::{Run, policy_name};
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use csp_export::context::test_task_inputs;

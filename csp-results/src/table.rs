@@ -8,9 +8,9 @@
 //! `mean ± std`, and a single seed is marked `(1 seed)` instead. Inference times come from the
 //! benchmark's CSV, measured on one exported policy per family.
 
-use super::inference::{self, Timing};
-use super::runs::setting_name;
-use super::summary::RunSummary;
+use crate::inference::{self, Timing};
+use crate::runs::setting_name;
+use crate::summary::RunSummary;
 use csp_train::config::{PolicyKind, Setting};
 use std::fmt::Write;
 
@@ -87,7 +87,7 @@ impl MethodRow {
         let col = |f: &dyn Fn(&RunSummary) -> Option<f64>| -> Option<Stat> {
             Stat::of(&runs.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
         };
-        let per_action = |r: &RunSummary, f: &dyn Fn(&super::summary::TaskExport) -> f64| {
+        let per_action = |r: &RunSummary, f: &dyn Fn(&crate::summary::TaskExport) -> f64| {
             let v: Vec<f64> = r.exported().map(f).collect();
             (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
         };
