@@ -40,7 +40,8 @@ fn crate_imports(src: &str) -> Vec<String> {
     out
 }
 
-fn visit(dir: &Path, src_root: &Path, found: &mut Vec<(String, String)>) {
+/// `(file, its top-level module, the module it imports)` for every import under `dir`.
+fn visit(dir: &Path, src_root: &Path, found: &mut Vec<(String, String, String)>) {
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.is_dir() {
@@ -51,7 +52,7 @@ fn visit(dir: &Path, src_root: &Path, found: &mut Vec<(String, String)>) {
             let top = first.to_str().unwrap().trim_end_matches(".rs").to_string();
             let text = std::fs::read_to_string(&path).unwrap();
             for import in crate_imports(&text) {
-                found.push((format!("{}: {top}", rel.display()), import));
+                found.push((rel.display().to_string(), top.clone(), import));
             }
         }
     }
@@ -64,8 +65,7 @@ fn no_module_imports_from_a_layer_above_its_own() {
     visit(&src, &src, &mut imports);
     assert!(imports.len() > 100, "found only {} imports", imports.len());
     let mut wrong = Vec::new();
-    for (file_top, import) in &imports {
-        let (file, top) = file_top.split_once(": ").unwrap();
+    for (file, top, import) in &imports {
         let own = layer_of(top).unwrap_or_else(|| panic!("{file}: `{top}` is in no layer"));
         let theirs =
             layer_of(import).unwrap_or_else(|| panic!("{file}: `crate::{import}` is in no layer"));
