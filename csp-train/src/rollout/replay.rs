@@ -105,25 +105,30 @@ impl ReplayBuffer {
         if self.len == 0 {
             bail!("sampling from an empty replay buffer");
         }
-        let (n, a) = (self.obs_dim, self.action_dim);
         for _ in 0..count {
             let i = rng.random_range(0..self.len);
-            out.obs.extend_from_slice(&self.obs[i * n..(i + 1) * n]);
-            out.actions
-                .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
-            out.rewards.push(self.rewards[i]);
-            out.next_obs
-                .extend_from_slice(&self.next_obs[i * n..(i + 1) * n]);
-            out.terminated.push(self.terminated[i]);
+            self.push_row(i, out);
         }
         out.rows += count;
         Ok(())
     }
 
+    /// Appends stored transition `i` to `out`'s columns.
+    #[inline]
+    fn push_row(&self, i: usize, out: &mut Batch) {
+        let (n, a) = (self.obs_dim, self.action_dim);
+        out.obs.extend_from_slice(&self.obs[i * n..(i + 1) * n]);
+        out.actions
+            .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
+        out.rewards.push(self.rewards[i]);
+        out.next_obs
+            .extend_from_slice(&self.next_obs[i * n..(i + 1) * n]);
+        out.terminated.push(self.terminated[i]);
+    }
+
     /// Every stored transition, oldest first.
     pub fn all(&self) -> Batch {
         let mut out = Batch::default();
-        let (n, a) = (self.obs_dim, self.action_dim);
         let start = if self.len < self.capacity {
             0
         } else {
@@ -131,13 +136,7 @@ impl ReplayBuffer {
         };
         for k in 0..self.len {
             let i = (start + k) % self.len.max(1);
-            out.obs.extend_from_slice(&self.obs[i * n..(i + 1) * n]);
-            out.actions
-                .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
-            out.rewards.push(self.rewards[i]);
-            out.next_obs
-                .extend_from_slice(&self.next_obs[i * n..(i + 1) * n]);
-            out.terminated.push(self.terminated[i]);
+            self.push_row(i, &mut out);
         }
         out.rows = self.len;
         out
