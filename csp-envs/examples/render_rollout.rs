@@ -99,7 +99,7 @@ fn main() -> Result<()> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
     env.reset(args.seed, &mut obs);
 
-    let first = Frame::render(&env.scene(), args.width);
+    let first = Frame::render(&env.scene(), args.width)?;
     let is_gif = args
         .out
         .extension()
@@ -142,7 +142,7 @@ fn main() -> Result<()> {
         steps += 1;
         let done = r.terminated || r.truncated;
         if steps % args.every == 0 || done {
-            emit(&Frame::render(&env.scene(), args.width))?;
+            emit(&Frame::render(&env.scene(), args.width)?)?;
         }
         if done {
             end = if r.terminated {

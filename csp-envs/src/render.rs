@@ -1,18 +1,20 @@
 //! Rasterises [`Scene`]s into RGB frames, PNG files and animated GIFs.
 //!
-//! Four primitives need no drawing library: polygons are filled scanline by scanline with
-//! 4x4 supersampling (even-odd rule, so concave outlines such as the lunar terrain work), and
-//! circles, capsules and lines get analytic anti-aliasing from their distance field (coverage
-//! `clamp(r - d + 1/2, 0, 1)` at the pixel centre). Each shape is blended over the frame with
-//! its coverage, in scene order. Files are written atomically (a temporary file in the target
-//! directory, renamed when complete), so a crash never leaves half an image under the name.
+//! The drawing is tiny-skia's (anti-aliased paths): polygons are filled with the even-odd rule
+//! (so concave outlines such as the lunar terrain work), circles are filled, capsules and lines
+//! are strokes with round caps. What this module adds is the scene's world-to-pixel map (y up,
+//! the scene's view onto the frame) and the files: PNG and GIF are written atomically (a
+//! temporary file in the target directory, renamed when complete), so a crash never leaves
+//! half an image under the name.
 
 use crate::scene::{Rgb, Scene, Shape};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use tiny_skia::{FillRule, LineCap, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
-/// Subsamples per pixel side for polygon fills.
-const POLYGON_SAMPLES: usize = 4;
+/// The largest side of a frame in pixels (PNG and GIF both carry sides as 16-bit numbers in
+/// practice: GIF's are, and no viewer wants more).
+const MAX_SIDE: u32 = 65_535;
 
 /// Errors of writing frames.
 #[derive(Debug, thiserror::Error)]
@@ -53,136 +55,103 @@ pub struct Frame {
 
 impl Frame {
     /// Rasterises `scene` at `width` pixels; the height follows the aspect ratio of the
-    /// scene's view (at least 1 pixel).
-    pub fn render(scene: &Scene, width: u32) -> Frame {
+    /// scene's view (at least 1 pixel). Fails for a side over 65,535 pixels.
+    pub fn render(scene: &Scene, width: u32) -> Result<Frame, RenderError> {
         let [x0, y0, x1, y1] = scene.view;
         let width = width.max(1);
         let height = ((f64::from(width) * (y1 - y0) / (x1 - x0)).round() as u32).max(1);
-        let mut frame = Frame {
+        let too_large = RenderError::BadSize {
             width,
             height,
-            rgb: scene
-                .background
-                .iter()
-                .copied()
-                .cycle()
-                .take(width as usize * height as usize * 3)
-                .collect(),
+            what: "too large to draw",
         };
+        if width > MAX_SIDE || height > MAX_SIDE {
+            return Err(too_large);
+        }
+        let mut pixmap = Pixmap::new(width, height).ok_or(too_large)?;
+        let [r, g, b] = scene.background;
+        pixmap.fill(tiny_skia::Color::from_rgba8(r, g, b, 255));
+        // World (metres, y up) to pixels (y down): the view's top-left corner is the origin.
         let scale = f64::from(width) / (x1 - x0);
-        let to_px = |p: [f64; 2]| [(p[0] - x0) * scale, (y1 - p[1]) * scale];
+        let world = Transform::from_row(
+            scale as f32,
+            0.0,
+            0.0,
+            -scale as f32,
+            (-x0 * scale) as f32,
+            (y1 * scale) as f32,
+        );
+        let paint = |[r, g, b]: Rgb| {
+            let mut p = Paint::default();
+            p.set_color_rgba8(r, g, b, 255);
+            p
+        };
+        let stroke = |pixmap: &mut Pixmap, a: [f64; 2], b: [f64; 2], width: f64, color: Rgb| {
+            let mut pb = PathBuilder::new();
+            pb.move_to(a[0] as f32, a[1] as f32);
+            pb.line_to(b[0] as f32, b[1] as f32);
+            let style = Stroke {
+                width: width as f32,
+                line_cap: LineCap::Round,
+                ..Stroke::default()
+            };
+            if let Some(path) = pb.finish() {
+                pixmap.stroke_path(&path, &paint(color), &style, world, None);
+            }
+        };
         for shape in &scene.shapes {
             match shape {
                 Shape::Polygon { points, fill } => {
-                    let pts: Vec<[f64; 2]> = points.iter().map(|&p| to_px(p)).collect();
-                    frame.fill_polygon(&pts, *fill);
+                    let mut pb = PathBuilder::new();
+                    for (i, p) in points.iter().enumerate() {
+                        if i == 0 {
+                            pb.move_to(p[0] as f32, p[1] as f32);
+                        } else {
+                            pb.line_to(p[0] as f32, p[1] as f32);
+                        }
+                    }
+                    pb.close();
+                    if let Some(path) = pb.finish().filter(|_| points.len() >= 3) {
+                        pixmap.fill_path(&path, &paint(*fill), FillRule::EvenOdd, world, None);
+                    }
                 }
                 Shape::Circle {
                     center,
                     radius,
                     fill,
                 } => {
-                    let c = to_px(*center);
-                    frame.fill_capsule(c, c, radius * scale, *fill);
+                    let circle = PathBuilder::from_circle(
+                        center[0] as f32,
+                        center[1] as f32,
+                        *radius as f32,
+                    );
+                    if let Some(path) = circle {
+                        pixmap.fill_path(&path, &paint(*fill), FillRule::Winding, world, None);
+                    }
                 }
                 Shape::Capsule { a, b, radius, fill } => {
-                    frame.fill_capsule(to_px(*a), to_px(*b), radius * scale, *fill);
+                    stroke(&mut pixmap, *a, *b, 2.0 * radius, *fill);
                 }
+                // At least one pixel wide, so thin lines stay visible.
                 Shape::Line { a, b, width, color } => {
-                    // At least one pixel wide, so thin lines stay visible.
-                    let r = (width * scale / 2.0).max(0.5);
-                    frame.fill_capsule(to_px(*a), to_px(*b), r, *color);
+                    stroke(&mut pixmap, *a, *b, width.max(1.0 / scale), *color);
                 }
             }
         }
-        frame
+        // Every pixel is opaque (an opaque background, opaque paints), so the premultiplied
+        // RGBA is the plain colour.
+        let rgb = pixmap
+            .data()
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
+        Ok(Frame { width, height, rgb })
     }
 
     /// The colour at pixel `(x, y)` (`y = 0` is the top row).
     pub fn pixel(&self, x: u32, y: u32) -> Rgb {
         let i = (y as usize * self.width as usize + x as usize) * 3;
         [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
-    }
-
-    fn blend(&mut self, x: usize, y: usize, color: Rgb, coverage: f64) {
-        if coverage <= 0.0 {
-            return;
-        }
-        let i = (y * self.width as usize + x) * 3;
-        let a = coverage.min(1.0);
-        for (k, &c) in color.iter().enumerate() {
-            let old = f64::from(self.rgb[i + k]);
-            self.rgb[i + k] = (old + (f64::from(c) - old) * a).round() as u8;
-        }
-    }
-
-    /// Even-odd fill with `POLYGON_SAMPLES`² samples per pixel.
-    fn fill_polygon(&mut self, pts: &[[f64; 2]], color: Rgb) {
-        if pts.len() < 3 {
-            return;
-        }
-        let (w, h) = (self.width as usize, self.height as usize);
-        let min_y = pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-        let max_y = pts.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
-        let row0 = min_y.floor().max(0.0) as usize;
-        let row1 = (max_y.ceil().max(0.0) as usize).min(h);
-        let n = POLYGON_SAMPLES as f64;
-        let mut coverage = vec![0u32; w];
-        let mut xs = Vec::with_capacity(pts.len());
-        for row in row0..row1 {
-            coverage.iter_mut().for_each(|c| *c = 0);
-            let (mut lo, mut hi) = (w, 0);
-            for sub in 0..POLYGON_SAMPLES {
-                let y = row as f64 + (sub as f64 + 0.5) / n;
-                xs.clear();
-                for (i, a) in pts.iter().enumerate() {
-                    let b = pts[(i + 1) % pts.len()];
-                    if (a[1] <= y) != (b[1] <= y) {
-                        xs.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
-                    }
-                }
-                xs.sort_by(f64::total_cmp);
-                for span in xs.chunks_exact(2) {
-                    // Sample columns k (x = (k + 0.5) / n) with span[0] <= x < span[1].
-                    let k0 = (span[0] * n - 0.5).ceil().max(0.0) as usize;
-                    let k1 =
-                        ((span[1] * n - 0.5).ceil().max(0.0) as usize).min(w * POLYGON_SAMPLES);
-                    for k in k0..k1 {
-                        coverage[k / POLYGON_SAMPLES] += 1;
-                    }
-                    if k0 < k1 {
-                        lo = lo.min(k0 / POLYGON_SAMPLES);
-                        hi = hi.max((k1 - 1) / POLYGON_SAMPLES + 1);
-                    }
-                }
-            }
-            for (x, &c) in coverage.iter().enumerate().take(hi).skip(lo) {
-                self.blend(x, row, color, f64::from(c) / (n * n));
-            }
-        }
-    }
-
-    /// The points within `r` of the segment `a`-`b` (a circle when `a == b`).
-    fn fill_capsule(&mut self, a: [f64; 2], b: [f64; 2], r: f64, color: Rgb) {
-        let (w, h) = (self.width as f64, self.height as f64);
-        let x0 = (a[0].min(b[0]) - r - 1.0).floor().clamp(0.0, w) as usize;
-        let x1 = (a[0].max(b[0]) + r + 1.0).ceil().clamp(0.0, w) as usize;
-        let y0 = (a[1].min(b[1]) - r - 1.0).floor().clamp(0.0, h) as usize;
-        let y1 = (a[1].max(b[1]) + r + 1.0).ceil().clamp(0.0, h) as usize;
-        let ab = [b[0] - a[0], b[1] - a[1]];
-        let len2 = ab[0] * ab[0] + ab[1] * ab[1];
-        for y in y0..y1 {
-            for x in x0..x1 {
-                let p = [x as f64 + 0.5 - a[0], y as f64 + 0.5 - a[1]];
-                let t = if len2 > 0.0 {
-                    ((p[0] * ab[0] + p[1] * ab[1]) / len2).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let d = (p[0] - t * ab[0]).hypot(p[1] - t * ab[1]);
-                self.blend(x, y, color, (r - d + 0.5).clamp(0.0, 1.0));
-            }
-        }
     }
 
     /// Writes the frame as an 8-bit RGB PNG (atomically).
@@ -341,7 +310,7 @@ mod tests {
 
     #[test]
     fn height_follows_the_view_aspect() {
-        let f = Frame::render(&scene(vec![]), 200);
+        let f = Frame::render(&scene(vec![]), 200).unwrap();
         assert_eq!((f.width, f.height), (200, 100));
         assert!(f.rgb.iter().all(|&c| c == 255));
     }
@@ -355,7 +324,8 @@ mod tests {
                 fill: [255, 0, 0],
             }]),
             100,
-        );
+        )
+        .unwrap();
         assert_eq!(f.pixel(10, 40), [255, 0, 0], "bottom-left is inside");
         assert_eq!(f.pixel(10, 10), [255, 255, 255], "top-left is outside");
         assert_eq!(f.pixel(90, 40), [255, 255, 255], "bottom-right is outside");
@@ -383,7 +353,8 @@ mod tests {
                 fill: [0, 0, 0],
             }]),
             100,
-        );
+        )
+        .unwrap();
         assert_eq!(f.pixel(50, 20), [255, 255, 255]);
         assert_eq!(f.pixel(30, 20), [0, 0, 0]);
         assert_eq!(f.pixel(50, 45), [0, 0, 0]);
@@ -406,7 +377,8 @@ mod tests {
                 },
             ]),
             100,
-        );
+        )
+        .unwrap();
         assert_eq!(f.pixel(20, 25), [0, 0, 255]);
         assert_eq!(f.pixel(20, 5), [255, 255, 255]);
         assert_eq!(f.pixel(70, 25), [0, 255, 0]);
@@ -423,7 +395,7 @@ mod tests {
             points: vec![[1.0, 1.0], [9.0, 1.0], [5.0, 4.0]],
             fill: [10, 200, 30],
         }]);
-        let f = Frame::render(&s, 64);
+        let f = Frame::render(&s, 64).unwrap();
         let png_path = dir.path().join("f.png");
         f.write_png(&png_path).unwrap();
         let decoder = png::Decoder::new(std::io::BufReader::new(
@@ -438,8 +410,8 @@ mod tests {
         let gif_path = dir.path().join("a.gif");
         let mut g = GifWriter::create(&gif_path, f.width, f.height, 25.0).unwrap();
         g.push(&f).unwrap();
-        g.push(&Frame::render(&scene(vec![]), 64)).unwrap();
-        let wrong = Frame::render(&s, 32);
+        g.push(&Frame::render(&scene(vec![]), 64).unwrap()).unwrap();
+        let wrong = Frame::render(&s, 32).unwrap();
         assert!(matches!(g.push(&wrong), Err(RenderError::BadSize { .. })));
         g.finish().unwrap();
         let mut opts = gif::DecodeOptions::new();
@@ -459,8 +431,25 @@ mod tests {
     }
 
     #[test]
+    fn a_frame_too_large_is_an_error() {
+        // 2^20 pixels wide and half as high: 2 TiB of RGBA.
+        let e = Frame::render(&scene(vec![]), 1 << 20).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RenderError::BadSize {
+                    width: 1_048_576,
+                    height: 524_288,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn unwritable_path_names_the_file() {
-        let f = Frame::render(&scene(vec![]), 8);
+        let f = Frame::render(&scene(vec![]), 8).unwrap();
         let err = f
             .write_png(Path::new("/nonexistent-dir/x.png"))
             .unwrap_err()

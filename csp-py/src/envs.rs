@@ -108,7 +108,8 @@ impl Env {
 
     /// The current state drawn `width` pixels wide: an `(height, width, 3)` `uint8` array.
     fn render<'py>(&self, py: Python<'py>, width: u32) -> PyResult<Bound<'py, PyAny>> {
-        let frame = csp_envs::render::Frame::render(&self.lock().env.scene(), width);
+        let frame = csp_envs::render::Frame::render(&self.lock().env.scene(), width)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let shape = [frame.height as usize, frame.width as usize, 3];
         Ok(frame.rgb.to_pyarray(py).reshape(shape)?.into_any())
     }
