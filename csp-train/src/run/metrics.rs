@@ -4,38 +4,61 @@
 //! matches the newest checkpoint's history; a resumed run first drops rows the checkpoint
 //! does not cover.
 
+use crate::sac::step::StepStats;
 use crate::support::fsutil::write_atomic;
 use anyhow::{Context, Result, bail};
 use std::path::Path;
 
-/// Column names, in file order.
-pub const COLUMNS: [&str; 25] = [
-    "iteration",
-    "env_steps",
-    "grad_steps",
-    "wall_s",
-    "collect_steps_per_s",
-    "ms_per_grad_step",
-    "explore_return",
-    "train_return",
-    "test_return",
-    "q_loss",
-    "actor_loss",
-    "kl",
-    "penalty",
-    "select_loss",
-    "expected_l0",
-    "log_pi",
-    "q_mean",
-    "actor_grad_norm",
-    "temperature",
-    "l0_target",
-    "test_kept_paths",
-    "train_kept_paths",
-    "best_iteration",
-    "z_between_within",
-    "z_probe_r2",
-];
+/// Column names, in file order: the iteration's counters and returns, the gradient step's
+/// statistics (named once, by [`StepStats::NAMES`]), then the schedule and the context.
+pub const COLUMNS: [&str; 25] = splice(
+    [
+        "iteration",
+        "env_steps",
+        "grad_steps",
+        "wall_s",
+        "collect_steps_per_s",
+        "ms_per_grad_step",
+        "explore_return",
+        "train_return",
+        "test_return",
+    ],
+    StepStats::NAMES,
+    [
+        "temperature",
+        "l0_target",
+        "test_kept_paths",
+        "train_kept_paths",
+        "best_iteration",
+        "z_between_within",
+        "z_probe_r2",
+    ],
+);
+
+/// `a`, then `b`, then `c`, as one array (a compile error unless `N` is their total length).
+const fn splice<const A: usize, const B: usize, const C: usize, const N: usize>(
+    a: [&'static str; A],
+    b: [&'static str; B],
+    c: [&'static str; C],
+) -> [&'static str; N] {
+    assert!(
+        A + B + C == N,
+        "the parts' lengths must add up to the whole's"
+    );
+    let mut out = [""; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = if i < A {
+            a[i]
+        } else if i < A + B {
+            b[i - A]
+        } else {
+            c[i - A - B]
+        };
+        i += 1;
+    }
+    out
+}
 
 /// One row; `None` is an empty cell (e.g. no evaluation that iteration).
 #[derive(Clone, Debug, Default, PartialEq)]
