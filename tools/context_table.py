@@ -66,6 +66,11 @@ def main():
     if not found:
         sys.exit(f"no ablation.json under {', '.join(map(str, roots))} (run tools/context_study.sh first)")
     by_variant = defaultdict(list)
+    print(
+        "| family, seed | z from | own | far | shuffled | prior | own - far | own - prior "
+        "| path sets | coeff. spread | coeff. R^2 from task | saturated | probe R^2 |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (family, seed, variant), f in sorted(found.items()):
         a = json.loads(f.read_text())
         own, far, shuffled, prior = a["mean"]
@@ -74,7 +79,8 @@ def main():
             f"| {family}, {seed} | {variant} | {own:.1f} | {far:.1f} | {shuffled:.1f} | {prior:.1f} "
             f"| {gap(a['own_minus_far'])} | {gap(a['own_minus_prior'])} "
             f"| {a['path_sets'] if a['path_sets'] is not None else '-'} "
-            f"| {fmt(a['coefficient_spread'], pct=True)} | {fmt(a.get('saturated_scores'), pct=True)} "
+            f"| {fmt(a['coefficient_spread'], pct=True)} | {fmt(a.get('coefficient_task_r2'), 2)} "
+            f"| {fmt(a.get('saturated_scores'), pct=True)} "
             f"| {fmt(a['probe_r2'], 2)} |"
         )
     across = [(k, v) for k, v in sorted(by_variant.items()) if len(v) >= 2]

@@ -13,11 +13,14 @@
 //! If own is no better than far and shuffled, the context does not choose the policy: the
 //! model is a single policy whatever it is called. Beside the returns it reports, across the
 //! test tasks, how many different path sets the deployed masks have and how far the shared
-//! coefficients move ([`crate::inference::probe`]), and the cross-validated linear probe from the
+//! coefficients move and whether they move with the task ([`crate::inference::probe`]), and
+//! the cross-validated linear probe from the
 //! train tasks' z to their parameters. PEARL's neural actor gets the same returns (it reads z
 //! too); path sets and coefficients exist only for the symbolic actor.
 
-use crate::inference::probe::{PROBE_FOLDS, coefficient_spread, distinct_path_sets, probe_r2};
+use crate::inference::probe::{
+    PROBE_FOLDS, coefficient_spread, coefficient_task_r2, distinct_path_sets, probe_r2,
+};
 use crate::nets::host::HostActor;
 use crate::nets::policy::PolicyNets;
 use crate::rollout::evaluate::{deployed_return, evaluate_task, protocol_z};
@@ -75,6 +78,10 @@ pub struct ContextAblation {
     pub path_sets: Option<usize>,
     /// Median relative spread over test tasks of the coefficients every task keeps.
     pub coefficient_spread: Option<f64>,
+    /// Median over those coefficients of the cross-validated R^2 from the test task's
+    /// parameters to the coefficient: whether the spread follows the task.
+    #[serde(default)]
+    pub coefficient_task_r2: Option<f64>,
     /// Fraction of the selector's scores beyond [`SATURATED_SCORE`] in magnitude (mean over
     /// test tasks): a saturated score gives every task the same decision on that path.
     #[serde(default)]
@@ -161,7 +168,13 @@ pub fn context_ablation(
     }
 
     let z: Vec<Vec<f32>> = z_own.iter().map(|zs| zs[0].clone()).collect();
-    let (path_sets, coefficient_spread, saturated_scores) = match model.arch() {
+    let test_points: Vec<Vec<f64>> = tasks
+        .test
+        .iter()
+        .map(|t| space.point(t))
+        .collect::<Result<_>>()?;
+    let (path_sets, coefficient_spread, coefficient_task_r2, saturated_scores) = match model.arch()
+    {
         Some(_) => {
             let (mut weights, mut masks) = (Vec::new(), Vec::new());
             let (mut saturated, mut scores) = (0usize, 0usize);
@@ -184,10 +197,11 @@ pub fn context_ablation(
             (
                 Some(distinct_path_sets(&masks)),
                 coefficient_spread(&weights, &masks),
+                coefficient_task_r2(&test_points, &weights, &masks),
                 Some(saturated as f64 / scores.max(1) as f64),
             )
         }
-        None => (None, None, None),
+        None => (None, None, None, None),
     };
     let mean = per_task
         .clone()
@@ -202,6 +216,7 @@ pub fn context_ablation(
         far_task,
         path_sets,
         coefficient_spread,
+        coefficient_task_r2,
         saturated_scores,
         probe_r2: probe,
         z_sd_across_tasks: z_sd(&z),
@@ -252,10 +267,11 @@ impl ContextAblation {
         );
         let opt = |v: Option<f64>, p: usize| v.map_or("-".into(), |x| format!("{x:.p$}"));
         s += &format!(
-            "  path sets {}, coefficient spread {}, saturated scores {}, probe R^2 (train tasks) {}, sd of z across test tasks {:.4}\n",
+            "  path sets {}, coefficient spread {} (R^2 from the task {}), saturated scores {}, probe R^2 (train tasks) {}, sd of z across test tasks {:.4}\n",
             self.path_sets.map_or("-".into(), |v| v.to_string()),
             self.coefficient_spread
                 .map_or("-".into(), |v| format!("{:.1} %", 100.0 * v)),
+            opt(self.coefficient_task_r2, 2),
             self.saturated_scores
                 .map_or("-".into(), |v| format!("{:.1} %", 100.0 * v)),
             opt(self.probe_r2, 3),

@@ -11,6 +11,8 @@
 //!   below 0 when it carries nothing about them.
 //! * [`distinct_path_sets`] and [`coefficient_spread`]: whether the deployed formulas of
 //!   different tasks use different paths, and how far their shared coefficients move.
+//! * [`coefficient_task_r2`]: whether that movement follows the task (the coefficients are a
+//!   function of its parameters) or is jitter.
 
 use nalgebra::DMatrix;
 
@@ -63,6 +65,13 @@ const PROBE_RIDGE: f64 = 1e-3;
 /// determines the parameters linearly; 0: no better than their mean; below 0: worse. `None`
 /// with fewer tasks than `2 * folds`.
 pub fn probe_r2(z: &[Vec<f32>], y: &[Vec<f64>], folds: usize) -> Option<f64> {
+    let r2 = probe_r2_per_coordinate(z, y, folds)?;
+    Some(r2.iter().sum::<f64>() / r2.len() as f64)
+}
+
+/// [`probe_r2`] before the mean: one cross-validated R^2 per coordinate of `y` (0 for a
+/// coordinate that does not vary).
+fn probe_r2_per_coordinate(z: &[Vec<f32>], y: &[Vec<f64>], folds: usize) -> Option<Vec<f64>> {
     let m = z.len();
     if m != y.len() || folds < 2 || m < 2 * folds || z[0].is_empty() || y[0].is_empty() {
         return None;
@@ -92,13 +101,58 @@ pub fn probe_r2(z: &[Vec<f32>], y: &[Vec<f64>], folds: usize) -> Option<f64> {
         }
     }
     let yall = mean_rows(y);
-    let mut r2 = 0.0;
-    for c in 0..p {
-        let sse: f64 = (0..m).map(|i| (y[i][c] - pred[i][c]).powi(2)).sum();
-        let sst: f64 = (0..m).map(|i| (y[i][c] - yall[c]).powi(2)).sum();
-        r2 += if sst > 0.0 { 1.0 - sse / sst } else { 0.0 };
+    Some(
+        (0..p)
+            .map(|c| {
+                let sse: f64 = (0..m).map(|i| (y[i][c] - pred[i][c]).powi(2)).sum();
+                let sst: f64 = (0..m).map(|i| (y[i][c] - yall[c]).powi(2)).sum();
+                if sst > 0.0 { 1.0 - sse / sst } else { 0.0 }
+            })
+            .collect(),
+    )
+}
+
+/// Whether the coefficients follow the task: for each coefficient every task keeps, the
+/// cross-validated R^2 ([`probe_r2`]'s probe, the other way round) of a linear map from the
+/// task's parameters `points[task]` to the coefficient; the median over coefficients.
+///
+/// Near 1: the coefficients are a function of the task, however small their spread; near or
+/// below 0: they move with the noise of each task's context draw, not with the task. `None`
+/// when no coefficient is kept by every task or there are fewer than `2 * PROBE_FOLDS` tasks.
+pub fn coefficient_task_r2(
+    points: &[Vec<f64>],
+    weights: &[Vec<f32>],
+    masks: &[Vec<bool>],
+) -> Option<f64> {
+    if weights.is_empty() || weights.len() != masks.len() || points.len() != weights.len() {
+        return None;
     }
-    Some(r2 / p as f64)
+    let kept: Vec<usize> = (0..weights[0].len())
+        .filter(|&i| masks.iter().all(|m| m[i]))
+        .collect();
+    if kept.is_empty() {
+        return None;
+    }
+    let x: Vec<Vec<f32>> = points
+        .iter()
+        .map(|p| p.iter().map(|&v| v as f32).collect())
+        .collect();
+    let y: Vec<Vec<f64>> = weights
+        .iter()
+        .map(|w| kept.iter().map(|&i| w[i] as f64).collect())
+        .collect();
+    let mut r2 = probe_r2_per_coordinate(&x, &y, PROBE_FOLDS)?;
+    Some(median(&mut r2))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
 }
 
 /// Number of different masks among `masks` (one per task, every action dimension's paths).
@@ -136,13 +190,7 @@ pub fn coefficient_spread(weights: &[Vec<f32>], masks: &[Vec<bool>]) -> Option<f
     if spreads.is_empty() {
         return None;
     }
-    spreads.sort_by(f64::total_cmp);
-    let k = spreads.len();
-    Some(if k % 2 == 1 {
-        spreads[k / 2]
-    } else {
-        0.5 * (spreads[k / 2 - 1] + spreads[k / 2])
-    })
+    Some(median(&mut spreads))
 }
 
 #[cfg(test)]
@@ -177,6 +225,38 @@ mod tests {
         let r2 = probe_r2(&z, &y, PROBE_FOLDS).unwrap();
         assert!(r2 < 0.05, "{r2}");
         assert_eq!(probe_r2(&z[..9], &y[..9], PROBE_FOLDS), None);
+    }
+
+    #[test]
+    fn coefficients_that_follow_the_task_score_near_one_and_jitter_near_zero() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let points: Vec<Vec<f64>> = (0..20).map(|_| vec![rng.random_range(-1.0..1.0)]).collect();
+        let masks = vec![vec![true, true, false]; 20];
+        // Coefficient 0 moves 2 % with the task, coefficient 1 is 1.5 + 0.03 * task; the third
+        // is not kept. Small spreads, but set by the task.
+        let follows: Vec<Vec<f32>> = points
+            .iter()
+            .map(|p| vec![(1.0 + 0.02 * p[0]) as f32, (1.5 + 0.03 * p[0]) as f32, 9.0])
+            .collect();
+        let r2 = coefficient_task_r2(&points, &follows, &masks).unwrap();
+        assert!(r2 > 0.99, "{r2}");
+        // The same spread drawn independently of the task.
+        let jitter: Vec<Vec<f32>> = (0..20)
+            .map(|_| {
+                let mut w = || 1.0 + 0.02 * rng.random_range(-1.0f32..1.0);
+                vec![w(), w(), 9.0]
+            })
+            .collect();
+        let r2 = coefficient_task_r2(&points, &jitter, &masks).unwrap();
+        assert!(r2 < 0.2, "{r2}");
+        assert_eq!(
+            coefficient_task_r2(&points, &follows, &vec![vec![false; 3]; 20]),
+            None
+        );
+        assert_eq!(
+            coefficient_task_r2(&points[..9], &follows[..9], &masks[..9]),
+            None
+        );
     }
 
     #[test]
