@@ -10,13 +10,14 @@
 #   JOBS=2 tools/context_study.sh lunarlander-params 0           # two runs side by side
 #
 # Variants (flags added to the family's CPU setting):
-#   encoder   the method as trained by default (z from PEARL's encoder, detached for the actor)
+#   encoder   --actor-z-grad false: z from PEARL's encoder, detached for the actor (the
+#             appendix's method)
 #   oracle    --context oracle: z is the task's standardised true parameters, no encoder
-#   zgrad     --actor-z-grad: the actor loss also trains the encoder through z
+#   zgrad     --actor-z-grad: the actor loss also trains the encoder through z (the default)
 #   mlp       --policy mlp: PEARL's neural actor (reads z as an input)
 #   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
 #             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
-#             `encoder-10x`)
+#             the same as `--setting cpu-long`; `encoder-10x`)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 family=${1:?usage: tools/context_study.sh FAMILY SEED}
@@ -30,9 +31,9 @@ flags() {
         *-[0-9]x | *-[0-9][0-9]x)
             local times=${1##*-}
             echo "$(flags "${1%-*}") --train-steps-per-iteration $((${times%x} * $(steps_per_iteration)))" ;;
-        encoder) echo "" ;;
+        encoder) echo "--actor-z-grad false" ;;
         oracle) echo "--context oracle" ;;
-        zgrad) echo "--actor-z-grad" ;;
+        zgrad) echo "--actor-z-grad true" ;;
         mlp) echo "--policy mlp" ;;
         *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp)" >&2; exit 2 ;;
     esac

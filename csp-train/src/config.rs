@@ -21,13 +21,31 @@ use std::path::Path;
 
 /// Which table of defaults a run starts from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum Setting {
-    /// Sized to train in minutes to an hour on a 2-core CPU.
+    /// Sized to train in minutes on a 2-core CPU.
     Cpu,
+    /// The CPU setting with five times the gradient steps per iteration: the budget at which
+    /// the context chooses the formula on lunar lander and Half-Cheetah-vel (half an hour to
+    /// an hour a run on one core).
+    CpuLong,
     /// The paper's numbers; needs a GPU-days budget.
     Paper,
 }
+
+impl Setting {
+    /// The spelling on the command line, in saved configurations and in run paths.
+    pub fn name(self) -> &'static str {
+        match self {
+            Setting::Cpu => "cpu",
+            Setting::CpuLong => "cpu-long",
+            Setting::Paper => "paper",
+        }
+    }
+}
+
+/// Gradient steps per iteration of `cpu-long` over those of `cpu`.
+pub const CPU_LONG_STEPS_FACTOR: usize = 5;
 
 /// Which actor is trained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
@@ -37,6 +55,16 @@ pub enum PolicyKind {
     Symbolic,
     /// PEARL's neural actor (the baseline).
     Mlp,
+}
+
+impl PolicyKind {
+    /// The spelling on the command line, in run paths and in tables' keys.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Symbolic => "symbolic",
+            PolicyKind::Mlp => "mlp",
+        }
+    }
 }
 
 /// Where the task variable z comes from.
@@ -174,7 +202,11 @@ config! {
     #[serde(default)]
     context: ContextSource,
     /// Whether the actor loss also trains the encoder through z (z not detached for the
-    /// generator, selector and std network). The spec and PEARL detach it (`false`).
+    /// generator, selector and std network). Default: on for CSP with an encoder at the CPU
+    /// settings, where the context study measured it to make the context choose the formula;
+    /// off for PEARL's actor and at the paper setting (PEARL and the appendix detach z), and
+    /// meaningless without an encoder. `--actor-z-grad false` detaches z. Saved
+    /// configurations without the field read `false`.
     #[arg(num_args = 0..=1, default_missing_value = "true")]
     #[serde(default)]
     actor_z_grad: bool,
@@ -351,9 +383,13 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         keep_checkpoints: 2,
         device: "cpu".into(),
     };
-    if setting == Setting::Cpu {
+    if setting != Setting::Paper {
         apply_cpu_setting(&mut c);
     }
+    if setting == Setting::CpuLong {
+        c.train_steps_per_iteration *= CPU_LONG_STEPS_FACTOR;
+    }
+    c.actor_z_grad = c.default_actor_z_grad();
     Ok(c)
 }
 
@@ -391,6 +427,18 @@ fn apply_cpu_setting(c: &mut TrainConfig) {
 }
 
 impl TrainConfig {
+    /// Whether z comes from an encoder that training updates (not single-task, not oracle).
+    pub fn has_encoder(&self) -> bool {
+        !self.single_task && self.context == ContextSource::Encoder
+    }
+
+    /// `actor_z_grad` when neither a file nor a flag sets it: on for CSP with an encoder at
+    /// the CPU settings (the crate README's context study), off for PEARL's actor and the
+    /// paper setting, which keep the published method (z detached for the actor).
+    pub fn default_actor_z_grad(&self) -> bool {
+        self.setting != Setting::Paper && self.policy == PolicyKind::Symbolic && self.has_encoder()
+    }
+
     /// This configuration shrunk to run in seconds (two iterations of 20 gradient steps, tiny
     /// networks and buffers): what the test suites and smoke runs train, one definition for
     /// every crate's tests. Method and loss weights are unchanged.
@@ -458,11 +506,6 @@ impl TrainConfig {
         if self.single_task && self.context == ContextSource::Oracle {
             bail!(
                 "config: `context = \"oracle\"` needs tasks to tell apart; single-task mode has one"
-            );
-        }
-        if self.actor_z_grad && (self.single_task || self.context == ContextSource::Oracle) {
-            bail!(
-                "config field `actor_z_grad` needs an encoder (`context = \"encoder\"`, not single-task)"
             );
         }
         if !self.single_task && self.latent_dim == 0 {
@@ -605,6 +648,14 @@ pub fn resolve(flags: &ConfigOverrides, file: Option<&Path>) -> Result<TrainConf
     let setting = layered.setting.unwrap_or(Setting::Cpu);
     let mut cfg = family_defaults(&env, setting)?;
     layered.apply(&mut cfg);
+    match layered.actor_z_grad {
+        // The default follows the actor, the setting and the context the layers chose.
+        None => cfg.actor_z_grad = cfg.default_actor_z_grad(),
+        Some(true) if !cfg.has_encoder() => bail!(
+            "config field `actor_z_grad` needs an encoder (`context = \"encoder\"`, not single-task)"
+        ),
+        Some(_) => {}
+    }
     cfg.validate()?;
     Ok(cfg)
 }
@@ -629,6 +680,29 @@ mod tests {
         );
         assert!(!h.context_next_obs);
         assert!(family_defaults("pong", Setting::Cpu).is_err());
+    }
+
+    #[test]
+    fn cpu_long_is_the_cpu_setting_with_five_times_the_steps() {
+        for family in csp_envs::FAMILY_NAMES {
+            let cpu = family_defaults(family, Setting::Cpu).unwrap();
+            let mut long = family_defaults(family, Setting::CpuLong).unwrap();
+            assert_eq!(
+                long.train_steps_per_iteration,
+                CPU_LONG_STEPS_FACTOR * cpu.train_steps_per_iteration
+            );
+            assert!(long.actor_z_grad && cpu.actor_z_grad, "{family}");
+            (long.train_steps_per_iteration, long.setting) =
+                (cpu.train_steps_per_iteration, cpu.setting);
+            assert_eq!(long, cpu, "{family}: only the steps differ");
+            assert!(
+                !family_defaults(family, Setting::Paper)
+                    .unwrap()
+                    .actor_z_grad
+            );
+        }
+        let toml = toml::to_string(&family_defaults("hopper-params", Setting::CpuLong).unwrap());
+        assert!(toml.unwrap().contains("setting = \"cpu-long\""));
     }
 
     #[test]

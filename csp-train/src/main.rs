@@ -472,7 +472,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
                     "{}\t{}\t{}\t{}\t{}",
                     r.index,
                     r.family,
-                    csp_train::run::sweep::policy_name(r.policy),
+                    r.policy.name(),
                     r.seed,
                     r.dir.display()
                 );
@@ -487,7 +487,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
                 "run {} ({} {} seed {})",
                 r.index,
                 r.family,
-                csp_train::run::sweep::policy_name(r.policy),
+                r.policy.name(),
                 r.seed
             );
             match start {

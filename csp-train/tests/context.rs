@@ -3,7 +3,9 @@
 //! apart only by the rewards in the context.
 
 use csp_envs::{Env, EnvError, EnvSpec, StepResult, Task, TaskFamily, TaskSet};
-use csp_train::config::{ContextSource, Setting, TrainConfig, family_defaults};
+use csp_train::config::{
+    ConfigOverrides, ContextSource, PolicyKind, Setting, TrainConfig, family_defaults, resolve,
+};
 use csp_train::inference::ablation::context_ablation;
 use csp_train::run::trainer::Trainer;
 use rand::SeedableRng;
@@ -200,11 +202,34 @@ fn actor_z_grad_sends_the_actor_loss_into_the_encoder() {
     };
     // Same seed, same data: only the encoder's gradient differs.
     assert_ne!(encoder_after(true), encoder_after(false));
-    let mut c = sign_config();
-    c.context = ContextSource::Oracle;
-    c.actor_z_grad = true;
-    let e = c.validate().unwrap_err().to_string();
+    // Asked for without an encoder, the flag is an error; by default it follows the method.
+    let flags = |context, policy, actor_z_grad| ConfigOverrides {
+        env: Some("lunarlander-params".into()),
+        context: Some(context),
+        policy: Some(policy),
+        actor_z_grad,
+        ..ConfigOverrides::default()
+    };
+    let e = resolve(
+        &flags(ContextSource::Oracle, PolicyKind::Symbolic, Some(true)),
+        None,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("actor_z_grad"), "{e}");
+    for (context, policy, default) in [
+        (ContextSource::Encoder, PolicyKind::Symbolic, true),
+        (ContextSource::Encoder, PolicyKind::Mlp, false),
+        (ContextSource::Oracle, PolicyKind::Symbolic, false),
+    ] {
+        let c = resolve(&flags(context, policy, None), None).unwrap();
+        assert_eq!(c.actor_z_grad, default, "{context:?} {policy:?}");
+    }
+    let mut paper = flags(ContextSource::Encoder, PolicyKind::Symbolic, None);
+    paper.setting = Some(Setting::Paper);
+    assert!(!resolve(&paper, None).unwrap().actor_z_grad);
+    let detached = flags(ContextSource::Encoder, PolicyKind::Symbolic, Some(false));
+    assert!(!resolve(&detached, None).unwrap().actor_z_grad);
     let mut c = sign_config();
     c.context = ContextSource::Oracle;
     c.single_task = true;

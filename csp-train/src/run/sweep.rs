@@ -80,21 +80,6 @@ pub struct SweepRun {
     pub dir: PathBuf,
 }
 
-/// The spelling of an actor in paths and on the command line.
-pub fn policy_name(p: PolicyKind) -> &'static str {
-    match p {
-        PolicyKind::Symbolic => "symbolic",
-        PolicyKind::Mlp => "mlp",
-    }
-}
-
-fn setting_name(s: Setting) -> &'static str {
-    match s {
-        Setting::Cpu => "cpu",
-        Setting::Paper => "paper",
-    }
-}
-
 impl Matrix {
     /// The matrix the flags describe (reads `--config`), checked with [`Matrix::validate`].
     pub fn from_args(a: &MatrixArgs) -> Result<Matrix> {
@@ -114,10 +99,11 @@ impl Matrix {
             setting: a.setting,
             device: a.device.clone().unwrap_or_else(|| match a.setting {
                 Setting::Paper => "cuda".into(),
-                Setting::Cpu => "cpu".into(),
+                Setting::Cpu | Setting::CpuLong => "cpu".into(),
             }),
             root: a.root.clone().unwrap_or_else(|| match a.setting {
                 Setting::Paper => "runs/matrix-paper".into(),
+                Setting::CpuLong => "runs/matrix-long".into(),
                 Setting::Cpu => "runs/matrix".into(),
             }),
             config_file: a.config.clone(),
@@ -191,7 +177,7 @@ impl Matrix {
                         dir: self
                             .root
                             .join(family)
-                            .join(policy_name(policy))
+                            .join(policy.name())
                             .join(format!("seed{seed}")),
                     });
                 }
@@ -234,16 +220,11 @@ impl Matrix {
             "--families".to_string(),
             join(self.families.clone()),
             "--policies".into(),
-            join(
-                self.policies
-                    .iter()
-                    .map(|&p| policy_name(p).into())
-                    .collect(),
-            ),
+            join(self.policies.iter().map(|&p| p.name().into()).collect()),
             "--seeds".into(),
             join(self.seeds.iter().map(u64::to_string).collect()),
             "--setting".into(),
-            setting_name(self.setting).into(),
+            self.setting.name().into(),
             "--device".into(),
             self.device.clone(),
             "--root".into(),
@@ -287,13 +268,13 @@ pub fn train_or_resume(
              seed {}, {} setting): choose another --root",
             run.dir.display(),
             saved.env,
-            policy_name(saved.policy),
+            saved.policy.name(),
             saved.seed,
-            setting_name(saved.setting),
+            saved.setting.name(),
             cfg.env,
-            policy_name(cfg.policy),
+            cfg.policy.name(),
             cfg.seed,
-            setting_name(cfg.setting),
+            cfg.setting.name(),
             index = run.index,
         );
     }
@@ -410,7 +391,7 @@ pub fn slurm_scripts(m: &Matrix, o: &SlurmOptions) -> SlurmScripts {
     let _ = writeln!(
         s,
         "# The results matrix as a Slurm job array, one task per run ({n} runs, {} setting).",
-        setting_name(m.setting)
+        m.setting.name()
     );
     s.push_str(
         "# Written by `csp-train sweep slurm`; submit it with submit.sh next to it. A task killed\n\

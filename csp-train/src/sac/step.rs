@@ -128,7 +128,7 @@ impl StepParams {
             kl_weight: c.kl_weight,
             mask_samples: c.mask_samples,
             grad_clip: c.actor_grad_clip,
-            actor_z_grad: c.actor_z_grad,
+            actor_z_grad: c.actor_z_grad && c.has_encoder(),
         }
     }
 }
