@@ -10,7 +10,6 @@
 //!
 //! Text uses the DejaVu Sans font csp-train embeds (`csp-train/assets/`).
 
-use crate::runs::setting_name;
 use anyhow::Result;
 use csp_train::config::{PolicyKind, Setting};
 use csp_train::run::metrics::Metrics;
@@ -120,7 +119,7 @@ fn draw<DB: DrawingBackend>(
         y1 = y0 + 1.0;
     }
     let pad = (y1 - y0) * 0.05;
-    let title = format!("{} ({} setting)", c.family, setting_name(c.setting));
+    let title = format!("{} ({} setting)", c.family, c.setting.name());
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", font + 6))
         .margin(12)
@@ -179,7 +178,7 @@ fn draw<DB: DrawingBackend>(
 
 /// File name of one family's chart.
 pub fn file_name(c: &FamilyCurves) -> String {
-    format!("{}-{}.png", c.family, setting_name(c.setting))
+    format!("{}-{}.png", c.family, c.setting.name())
 }
 
 /// Writes one PNG per family into `dir` and the overview (every family, two columns) to

@@ -7,7 +7,7 @@ use csp_results::curves::{self, FamilyCurves};
 use csp_results::inference;
 use csp_results::policies;
 use csp_results::records;
-use csp_results::runs::{self, Run, policy_name};
+use csp_results::runs::{self, Run};
 use csp_results::summary::{self, RunSummary, SummaryOptions};
 use csp_results::table;
 use csp_train::config::TrainConfig;
@@ -180,7 +180,7 @@ fn describe_run(run: &Run) -> String {
         "{} ({} {} seed {}){}",
         run.dir.display(),
         run.family(),
-        policy_name(run.policy()),
+        run.policy().name(),
         run.seed(),
         if run.record { " [record]" } else { "" }
     )
@@ -197,7 +197,7 @@ fn check_unique(summaries: &[(PathBuf, RunSummary)]) -> Result<()> {
                     a_dir.display(),
                     b_dir.display(),
                     a.family,
-                    policy_name(a.policy),
+                    a.policy.name(),
                     a.seed
                 );
             }

@@ -11,7 +11,7 @@
 //! recorded runs together with new ones, a live run superseding the record of the same
 //! family, setting, actor and seed.
 
-use crate::runs::{self, policy_name, setting_name};
+use crate::runs;
 use crate::summary::{EXPORT_DIR, RunSummary, SUMMARY_FILE, export_path};
 use anyhow::{Context, Result};
 use csp_train::support::fsutil::write_atomic;
@@ -31,8 +31,8 @@ const EXPORT_EXTENSIONS: [&str; 1] = ["json"];
 pub fn record_dir(out: &Path, s: &RunSummary) -> PathBuf {
     out.join(RECORDS_DIR)
         .join(&s.family)
-        .join(setting_name(s.setting))
-        .join(policy_name(s.policy))
+        .join(s.setting.name())
+        .join(s.policy.name())
         .join(format!("seed{}", s.seed))
 }
 

@@ -11,7 +11,7 @@
 
 use crate::summary::{RunSummary, SUMMARY_FILE};
 use anyhow::{Context, Result, bail};
-use csp_train::config::{PolicyKind, Setting, TrainConfig};
+use csp_train::config::{PolicyKind, TrainConfig};
 use std::path::{Path, PathBuf};
 
 /// How deep below the root run directories are looked for (`family/policy/seed` is 3).
@@ -209,7 +209,7 @@ pub fn check_comparable(runs: &[(PathBuf, TrainConfig)]) -> Result<()> {
                 a_dir.display(),
                 b_dir.display(),
                 a.env,
-                setting_name(a.setting),
+                a.setting.name(),
                 list.join(", ")
             );
         }
@@ -217,24 +217,10 @@ pub fn check_comparable(runs: &[(PathBuf, TrainConfig)]) -> Result<()> {
     Ok(())
 }
 
-/// The spelling of an actor in paths, files and tables' keys.
-pub fn policy_name(p: PolicyKind) -> &'static str {
-    match p {
-        PolicyKind::Symbolic => "symbolic",
-        PolicyKind::Mlp => "mlp",
-    }
-}
-
-pub fn setting_name(s: Setting) -> &'static str {
-    match s {
-        Setting::Cpu => "cpu",
-        Setting::Paper => "paper",
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use csp_train::config::Setting;
 
     #[test]
     fn finds_run_directories_by_their_config_and_skips_the_rest() {

@@ -23,7 +23,7 @@
 //! A summary is current when it names the run's newest checkpoint and was made with the same
 //! options; otherwise it is recomputed.
 
-use crate::runs::{Run, policy_name};
+use crate::runs::Run;
 use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use csp_export::context::test_task_inputs;
@@ -398,7 +398,7 @@ pub fn describe(s: &RunSummary) -> String {
     format!(
         "{} {} seed {}: model of iteration {} (trained {}/{}), test return {:.2}, train return {:.2} (random {:.2}){exported}",
         s.family,
-        policy_name(s.policy),
+        s.policy.name(),
         s.seed,
         s.iteration,
         s.trained_iterations,

@@ -9,7 +9,6 @@
 //! benchmark's CSV, measured on one exported policy per family.
 
 use crate::inference::{self, Timing};
-use crate::runs::setting_name;
 use crate::summary::RunSummary;
 use csp_train::config::{PolicyKind, Setting};
 use std::fmt::Write;
@@ -73,12 +72,14 @@ pub struct MethodRow {
     pub wall_s: Option<Stat>,
     pub env_steps: Option<Stat>,
     /// Seeds with a context ablation, and its figures over them: own - far, own - shuffled
-    /// and own - prior test return, distinct path sets over the test tasks, probe R^2.
+    /// and own - prior test return, distinct path sets over the test tasks, whether the
+    /// coefficients follow the task (their R^2 from the task's parameters), probe R^2.
     pub context_seeds: usize,
     pub own_minus_far: Option<Stat>,
     pub own_minus_shuffled: Option<Stat>,
     pub own_minus_prior: Option<Stat>,
     pub path_sets: Option<Stat>,
+    pub coefficient_task_r2: Option<Stat>,
     pub probe_r2: Option<Stat>,
 }
 
@@ -116,6 +117,7 @@ impl MethodRow {
                     .as_ref()
                     .and_then(|c| c.path_sets.map(|p| p as f64))
             }),
+            coefficient_task_r2: col(&|r| r.context.as_ref().and_then(|c| c.coefficient_task_r2)),
             probe_r2: col(&|r| r.context.as_ref().and_then(|c| c.probe_r2)),
         }
     }
@@ -245,7 +247,7 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
             s,
             "| {} | {} | {} / {} | {} | {} | {} | {} | {} |",
             r.family,
-            setting_name(r.setting),
+            r.setting.name(),
             seeds(&r.csp),
             seeds(&r.pearl),
             m(&r.csp, |m| m.test),
@@ -270,11 +272,11 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
             format!(
                 "{} ({}; {refused} of {} exports refused)",
                 r.family,
-                setting_name(r.setting),
+                r.setting.name(),
                 refused + r.csp.as_ref().map_or(0, |m| m.exported)
             )
         } else {
-            format!("{} ({})", r.family, setting_name(r.setting))
+            format!("{} ({})", r.family, r.setting.name())
         };
         let _ = writeln!(
             s,
@@ -316,7 +318,7 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
             s,
             "| {} | {} | {} | {} | {} | {} |",
             r.family,
-            setting_name(r.setting),
+            r.setting.name(),
             steps(&r.csp),
             wall(&r.csp),
             steps(&r.pearl),
@@ -327,24 +329,28 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
         s,
         "\n### Does the context choose the policy? (test tasks, mean ± std over seeds)\n\n\
          own: the protocol's z; far: the z of the train task farthest in task-parameter space; \
-         shuffled: another test task's z; prior: z = 0 (`csp-train evaluate --context-ablation`).\n\n\
-         | family | method | seeds | own - far | own - shuffled | own - prior | path sets | probe R^2 |\n\
-         |---|---|---|---|---|---|---|---|"
+         shuffled: another test task's z; prior: z = 0 (`csp-train evaluate --context-ablation`). \
+         Coeff. R^2: how well the test task's parameters predict the coefficients every task keeps \
+         (cross-validated, median over coefficients; near 1: they follow the task). Probe R^2: how \
+         well the train tasks' z predicts their parameters.\n\n\
+         | family | method | seeds | own - far | own - shuffled | own - prior | path sets | coeff. R^2 | probe R^2 |\n\
+         |---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         for (name, m) in [("CSP", &r.csp), ("PEARL", &r.pearl)] {
             let Some(m) = m else { continue };
             let _ = writeln!(
                 s,
-                "| {} ({}) | {name} | {} of {} | {} | {} | {} | {} | {} |",
+                "| {} ({}) | {name} | {} of {} | {} | {} | {} | {} | {} | {} |",
                 r.family,
-                setting_name(r.setting),
+                r.setting.name(),
                 m.context_seeds,
                 m.seeds.len(),
                 show(m.own_minus_far, 1),
                 show(m.own_minus_shuffled, 1),
                 show(m.own_minus_prior, 1),
                 show(m.path_sets, 1),
+                show(m.coefficient_task_r2, 2),
                 show(m.probe_r2, 2),
             );
         }
@@ -388,6 +394,7 @@ pub const CSV_COLUMNS: &[&str] = &[
     "csp_own_minus_shuffled",
     "csp_own_minus_prior",
     "csp_path_sets",
+    "csp_coefficient_task_r2",
     "csp_probe_r2",
     "pearl_context_seeds",
     "pearl_own_minus_far",
@@ -408,7 +415,7 @@ pub fn csv(rows: &[FamilyRow]) -> String {
         };
         let mut cells = vec![
             r.family.clone(),
-            setting_name(r.setting).to_string(),
+            r.setting.name().to_string(),
             seeds(&r.csp),
             seeds(&r.pearl),
         ];
@@ -449,6 +456,7 @@ pub fn csv(rows: &[FamilyRow]) -> String {
             cells.push(mean(m, |m| m.own_minus_prior));
             if symbolic {
                 cells.push(mean(m, |m| m.path_sets));
+                cells.push(mean(m, |m| m.coefficient_task_r2));
             }
             cells.push(mean(m, |m| m.probe_r2));
         }
