@@ -172,7 +172,14 @@ pub const VARYING_FIELDS: [&str; 3] = ["seed", "policy", "device"];
 /// `(field, a's value, b's value)`.
 pub fn config_differences(a: &TrainConfig, b: &TrainConfig) -> Vec<(String, String, String)> {
     let fields = |c: &TrainConfig| match serde_json::to_value(c) {
-        Ok(serde_json::Value::Object(m)) => m,
+        Ok(serde_json::Value::Object(mut m)) => {
+            // `actor_z_grad`'s default follows the actor (on for CSP, off for PEARL's), so
+            // runs at their actor's default agree on it.
+            if c.actor_z_grad == c.default_actor_z_grad() {
+                m.insert("actor_z_grad".into(), "its actor's default".into());
+            }
+            m
+        }
         _ => unreachable!("a TrainConfig serialises to a JSON object"),
     };
     let (a, b) = (fields(a), fields(b));
@@ -278,7 +285,22 @@ mod tests {
         let base = csp_train::config::family_defaults("cartpole-fl-ood", Setting::Cpu).unwrap();
         let mut pearl = base.clone();
         (pearl.seed, pearl.policy) = (3, PolicyKind::Mlp);
+        // Each actor at its own default of `actor_z_grad` (CSP's on, PEARL's off) agrees...
+        pearl.actor_z_grad = pearl.default_actor_z_grad();
+        assert!(base.actor_z_grad && !pearl.actor_z_grad);
         assert!(config_differences(&base, &pearl).is_empty());
+        // ... a CSP run off its default does not.
+        let mut detached = base.clone();
+        detached.actor_z_grad = false;
+        let diff = config_differences(&base, &detached);
+        assert_eq!(
+            diff,
+            [(
+                "actor_z_grad".to_string(),
+                "\"its actor's default\"".to_string(),
+                "false".to_string()
+            )]
+        );
         let mut capped = base.clone();
         capped.log_prob_jacobian_eps = 1e-6;
         capped.batch_size = 64;
