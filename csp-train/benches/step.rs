@@ -323,7 +323,8 @@ struct Case {
 }
 
 /// The paper-size cases with their PyTorch references, then every family at the CPU setting
-/// with both actors. `CSP_BENCH_CASES="lunar|cheetah"` keeps the cases whose name contains
+/// with both actors, each with its default `actor_z_grad` (`CSP_BENCH_ACTOR_Z_GRAD=false`
+/// detaches z for both). `CSP_BENCH_CASES="lunar|cheetah"` keeps the cases whose name contains
 /// one of the `|`-separated strings (`"CPU setting, CSP"`: every family's CSP case).
 fn cases() -> Result<Vec<Case>> {
     let mut out = vec![
@@ -346,6 +347,12 @@ fn cases() -> Result<Vec<Case>> {
         for policy in [PolicyKind::Symbolic, PolicyKind::Mlp] {
             let mut cfg = family_defaults(family, Setting::Cpu)?;
             cfg.policy = policy;
+            // As `resolve` does: `actor_z_grad`'s default follows the actor. The PyTorch
+            // comparison (tools/torch_step/compare.py) detaches z, as its PyTorch step does.
+            cfg.actor_z_grad = match std::env::var("CSP_BENCH_ACTOR_Z_GRAD").as_deref() {
+                Ok("false") => false,
+                _ => cfg.default_actor_z_grad(),
+            };
             let actor = match policy {
                 PolicyKind::Symbolic => "CSP",
                 PolicyKind::Mlp => "PEARL",

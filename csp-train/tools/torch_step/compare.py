@@ -92,8 +92,9 @@ def load():
 
 
 def rust_round(bench, threads, steps):
+    # Both PyTorch steps detach z for the actor, so the Rust step does too.
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads), CANDLE_NUM_THREADS="1", CSP_BENCH_STEPS=str(steps),
-               CSP_BENCH_CASES="|".join(label for label, _, _ in CASES.values()))
+               CSP_BENCH_CASES="|".join(label for label, _, _ in CASES.values()), CSP_BENCH_ACTOR_Z_GRAD="false")
     before = load()
     out = run([bench, "--child"], env=env, what=f"bench child ({threads} threads)")
     found = {}
