@@ -122,7 +122,9 @@ fn learns_a_trivial_contextual_task() {
     let dir = tempfile::tempdir().unwrap();
     let mut c = target_config();
     c.iterations = 20;
-    c.train_steps_per_iteration = 100;
+    // 150: with the actor loss training the encoder too (the default), 100 steps per
+    // iteration ended at -1.17, short of the bar (z detached reached it).
+    c.train_steps_per_iteration = 150;
     c.batch_size = 64;
     c.schedule_iterations = 6;
     c.l0_target_ratio = 0.05;
