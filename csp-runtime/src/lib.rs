@@ -45,5 +45,5 @@ pub use error::{Counted, ErrorKind, EvalError, ParseError, PolicyError};
 pub use expr::Expr;
 pub use ops::{Op, Real};
 pub use policy::{Metadata, Policy};
-pub use program::{LANES, Program};
+pub use program::{LANES, Program, Scratch};
 pub use validate::{depth_at_most, valid_family, valid_name};

@@ -6,9 +6,9 @@
 //! the instruction dispatch and the operators' own, and no bounds checks: every operand is
 //! checked against the register file once, when the program is built ([`check_operands`]),
 //! which is the crate's only `unsafe` besides calling the methods' AVX copies on a CPU that has
-//! AVX ([`cpu_has_avx`]). The register file is allocated at compile
-//! time and lives in the program, which is why the evaluation methods take `&mut self`; for
-//! several threads, clone the program (it is small: a few hundred bytes for a pruned policy).
+//! AVX ([`cpu_has_avx`]). The register file is allocated at compile time in a [`Scratch`]:
+//! the program's own one for the one-call methods (`&mut self`), or one per caller for the
+//! `_with` methods, which take `&self` so that one program serves several threads.
 //!
 //! The instruction set follows the network's shape: every operator reads linear combinations of
 //! earlier values, so an operator instruction may compute its argument's linear combination
@@ -154,15 +154,32 @@ pub(crate) enum OutMap<T> {
 ///
 /// A program is its plan (the tape, the weights of its sums, the output maps and the register
 /// file's initial contents: observations, constants, temporaries), immutable and shared behind
-/// an `Arc`, and the register files one evaluation writes (its scratch). Evaluating needs
-/// `&mut self` for the scratch alone, so `clone()` is the way to serve another thread or
-/// controller: it shares the plan and copies only the register files (`Program<T>` is `Send`
-/// and `Sync`). (`Arc` needs atomic pointers: every target with `alloc` and a CAS, the
-/// Cortex-M4F's included.)
+/// an `Arc`, and a [`Scratch`] of its own: the register files one evaluation writes. Two ways to
+/// serve several threads or controllers (`Program<T>` and `Scratch<T>` are `Send` and `Sync`):
+///
+/// * one `&Program` shared by all, each caller with its own [`Program::scratch`], through the
+///   `_with` methods ([`Program::act_with`], ...): nothing of the plan is copied;
+/// * `clone()` per caller, then the one-call methods ([`Program::act`], ...), which use the
+///   program's own scratch: the clone shares the plan and copies only the register files.
+///
+/// Both give the same bits. (`Arc` needs atomic pointers: every target with `alloc` and a CAS,
+/// the Cortex-M4F's included.)
 #[derive(Clone, Debug)]
 pub struct Program<T: Real> {
     plan: Arc<Plan<T>>,
-    /// The plan's sizes, kept beside it: every call checks its slices against them.
+    /// The scratch of the one-call methods.
+    own: Scratch<T>,
+}
+
+/// The register files one evaluation of a [`Program`] writes, made by [`Program::scratch`].
+///
+/// It belongs to the program (the plan) that made it: its registers start with that plan's
+/// constants, and the `_with` methods panic when handed another plan's scratch. Evaluating only
+/// overwrites observations and temporaries, so a scratch needs no reset between calls.
+#[derive(Clone, Debug)]
+pub struct Scratch<T: Real> {
+    plan: Arc<Plan<T>>,
+    /// The plan's sizes, kept beside the registers: every call checks its slices against them.
     obs_dim: usize,
     action_dim: usize,
     /// The register file of single-state evaluation.
@@ -179,6 +196,9 @@ struct Plan<T: Real> {
     tape: Vec<Instr<T>>,
     terms: Vec<(T, Reg)>,
     out_map: Vec<OutMap<T>>,
+    obs_dim: usize,
+    /// The register file's initial contents (observations zero, constants, temporaries zero).
+    init: Vec<T>,
 }
 
 /// States evaluated side by side by the batch methods. Each instruction is dispatched once per
@@ -194,21 +214,24 @@ impl<T: Real> Program<T> {
         out_map: Vec<OutMap<T>>,
         regs: Vec<T>,
     ) -> Self {
-        let action_dim = out_map.len();
-        check_operands(&tape, &terms, regs.len(), action_dim);
-        let lanes = regs.iter().map(|&r| [r; LANES]).collect();
-        Self {
-            plan: Arc::new(Plan {
-                tape,
-                terms,
-                out_map,
-            }),
+        check_operands(&tape, &terms, regs.len(), out_map.len());
+        let plan = Arc::new(Plan {
+            tape,
+            terms,
+            out_map,
             obs_dim,
-            action_dim,
-            regs,
-            lanes,
-            lane_out: alloc::vec![[T::ZERO; LANES]; action_dim],
+            init: regs,
+        });
+        Self {
+            own: Scratch::for_plan(&plan),
+            plan,
         }
+    }
+
+    /// A new scratch for this program, for the `_with` methods: what each thread or controller
+    /// sharing one `&Program` keeps of its own.
+    pub fn scratch(&self) -> Scratch<T> {
+        Scratch::for_plan(&self.plan)
     }
 
     /// Whether `other` shares this program's plan (a clone of it, or of one of its clones).
@@ -218,12 +241,12 @@ impl<T: Real> Program<T> {
 
     /// Number of observation values one state has.
     pub fn obs_dim(&self) -> usize {
-        self.obs_dim
+        self.own.obs_dim
     }
 
     /// Number of action values one state gets.
     pub fn action_dim(&self) -> usize {
-        self.action_dim
+        self.own.action_dim
     }
 
     /// Number of instructions on the tape (outputs included).
@@ -233,7 +256,7 @@ impl<T: Real> Program<T> {
 
     /// Size of the register file (observations, constants and temporaries).
     pub fn n_registers(&self) -> usize {
-        self.regs.len()
+        self.plan.init.len()
     }
 
     /// Writes the action for `obs` into `action`.
@@ -242,6 +265,104 @@ impl<T: Real> Program<T> {
     /// If `obs.len() != obs_dim()` or `action.len() != action_dim()`.
     #[inline]
     pub fn act(&mut self, obs: &[T], action: &mut [T]) {
+        self.own.act(obs, action);
+    }
+
+    /// [`Program::act`] in `scratch` instead of the program's own registers, so that one
+    /// `&Program` serves any number of callers.
+    ///
+    /// # Panics
+    /// As [`Program::act`], and if `scratch` was made by a program of another plan.
+    #[inline]
+    pub fn act_with(&self, scratch: &mut Scratch<T>, obs: &[T], action: &mut [T]) {
+        self.check_scratch(scratch);
+        scratch.act(obs, action);
+    }
+
+    /// [`Program::act`] that reports wrong lengths, non-finite observations (nothing is
+    /// evaluated then) and non-finite actions (`action` holds them) as errors.
+    pub fn act_checked(&mut self, obs: &[T], action: &mut [T]) -> Result<(), EvalError> {
+        self.own.act_checked(obs, action)
+    }
+
+    /// [`Program::act_checked`] in `scratch` (see [`Program::act_with`]).
+    ///
+    /// # Panics
+    /// If `scratch` was made by a program of another plan.
+    pub fn act_checked_with(
+        &self,
+        scratch: &mut Scratch<T>,
+        obs: &[T],
+        action: &mut [T],
+    ) -> Result<(), EvalError> {
+        self.check_scratch(scratch);
+        scratch.act_checked(obs, action)
+    }
+
+    /// Evaluates `obs.len() / obs_dim()` states: row `r` of `obs` (`obs_dim()` values) gives
+    /// row `r` of `actions` (`action_dim()` values). The rows are evaluated in blocks of
+    /// [`LANES`]; the results equal [`Program::act`]'s row by row, bit for bit.
+    ///
+    /// # Panics
+    /// If the slices do not hold the same number of whole rows.
+    pub fn act_batch(&mut self, obs: &[T], actions: &mut [T]) {
+        self.own.act_batch(obs, actions);
+    }
+
+    /// [`Program::act_batch`] in `scratch` (see [`Program::act_with`]).
+    ///
+    /// # Panics
+    /// As [`Program::act_batch`], and if `scratch` was made by a program of another plan.
+    pub fn act_batch_with(&self, scratch: &mut Scratch<T>, obs: &[T], actions: &mut [T]) {
+        self.check_scratch(scratch);
+        scratch.act_batch(obs, actions);
+    }
+
+    /// [`Program::act_batch`] with the checks of [`Program::act_checked`], reporting the first
+    /// offending row. All observations are checked before any row is evaluated.
+    pub fn act_batch_checked(&mut self, obs: &[T], actions: &mut [T]) -> Result<(), EvalError> {
+        self.own.act_batch_checked(obs, actions)
+    }
+
+    /// [`Program::act_batch_checked`] in `scratch` (see [`Program::act_with`]).
+    ///
+    /// # Panics
+    /// If `scratch` was made by a program of another plan.
+    pub fn act_batch_checked_with(
+        &self,
+        scratch: &mut Scratch<T>,
+        obs: &[T],
+        actions: &mut [T],
+    ) -> Result<(), EvalError> {
+        self.check_scratch(scratch);
+        scratch.act_batch_checked(obs, actions)
+    }
+
+    /// The `_with` methods' guard: registers laid out for another plan would hold another
+    /// program's constants (and, if smaller, break the bounds [`run`] relies on).
+    #[inline(always)]
+    fn check_scratch(&self, scratch: &Scratch<T>) {
+        assert!(
+            Arc::ptr_eq(&self.plan, &scratch.plan),
+            "a scratch made by another program (use this program's `scratch()`)"
+        );
+    }
+}
+
+impl<T: Real> Scratch<T> {
+    fn for_plan(plan: &Arc<Plan<T>>) -> Self {
+        Self {
+            plan: Arc::clone(plan),
+            obs_dim: plan.obs_dim,
+            action_dim: plan.out_map.len(),
+            regs: plan.init.clone(),
+            lanes: plan.init.iter().map(|&r| [r; LANES]).collect(),
+            lane_out: alloc::vec![[T::ZERO; LANES]; plan.out_map.len()],
+        }
+    }
+
+    #[inline]
+    fn act(&mut self, obs: &[T], action: &mut [T]) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if cpu_has_avx() {
             // SAFETY: the CPU has AVX.
@@ -251,7 +372,7 @@ impl<T: Real> Program<T> {
         self.act_body(obs, action);
     }
 
-    /// [`Program::act`]'s body compiled for AVX (see [`cpu_has_avx`]).
+    /// [`Scratch::act`]'s body compiled for AVX (see [`cpu_has_avx`]).
     ///
     /// # Safety
     /// The CPU must have AVX.
@@ -261,14 +382,15 @@ impl<T: Real> Program<T> {
         self.act_body(obs, action);
     }
 
-    /// [`Program::act`]'s body.
+    /// [`Scratch::act`]'s body.
     #[inline(always)]
     fn act_body(&mut self, obs: &[T], action: &mut [T]) {
         assert_eq!(obs.len(), self.obs_dim, "observation length");
         assert_eq!(action.len(), self.action_dim, "action length");
         self.regs[..self.obs_dim].copy_from_slice(obs);
-        // SAFETY: `new` checked the tape against this register file and `action_dim` actions,
-        // and `action` has that length (asserted above).
+        // SAFETY: `Program::new` checked the plan's tape against a register file of
+        // `init.len()` registers, this one's length, and `action_dim` actions, and `action`
+        // has that length (asserted above).
         unsafe {
             run(
                 &self.plan.tape,
@@ -280,22 +402,14 @@ impl<T: Real> Program<T> {
         };
     }
 
-    /// [`Program::act`] that reports wrong lengths, non-finite observations (nothing is
-    /// evaluated then) and non-finite actions (`action` holds them) as errors.
-    pub fn act_checked(&mut self, obs: &[T], action: &mut [T]) -> Result<(), EvalError> {
+    fn act_checked(&mut self, obs: &[T], action: &mut [T]) -> Result<(), EvalError> {
         self.check_lengths(obs.len(), action.len(), 1)?;
         check_finite_obs(obs, 0)?;
         self.act(obs, action);
         check_finite_actions(action, 0)
     }
 
-    /// Evaluates `obs.len() / obs_dim()` states: row `r` of `obs` (`obs_dim()` values) gives
-    /// row `r` of `actions` (`action_dim()` values). The rows are evaluated in blocks of
-    /// [`LANES`]; the results equal [`Program::act`]'s row by row, bit for bit.
-    ///
-    /// # Panics
-    /// If the slices do not hold the same number of whole rows.
-    pub fn act_batch(&mut self, obs: &[T], actions: &mut [T]) {
+    fn act_batch(&mut self, obs: &[T], actions: &mut [T]) {
         let (n, a) = (self.obs_dim, self.action_dim);
         let rows = actions.len() / a;
         assert_eq!(actions.len(), rows * a, "action length");
@@ -309,7 +423,7 @@ impl<T: Real> Program<T> {
         self.act_batch_body(obs, actions, rows);
     }
 
-    /// [`Program::act_batch`]'s body compiled for AVX (see [`cpu_has_avx`]).
+    /// [`Scratch::act_batch`]'s body compiled for AVX (see [`cpu_has_avx`]).
     ///
     /// # Safety
     /// The CPU must have AVX.
@@ -319,7 +433,7 @@ impl<T: Real> Program<T> {
         self.act_batch_body(obs, actions, rows);
     }
 
-    /// [`Program::act_batch`] over `rows` rows, once the lengths are checked.
+    /// [`Scratch::act_batch`] over `rows` rows, once the lengths are checked.
     #[inline(always)]
     fn act_batch_body(&mut self, obs: &[T], actions: &mut [T], rows: usize) {
         let (n, a) = (self.obs_dim, self.action_dim);
@@ -331,8 +445,8 @@ impl<T: Real> Program<T> {
                     self.lanes[i][l] = v;
                 }
             }
-            // SAFETY: `new` checked the tape against `regs.len() == lanes.len()` registers and
-            // `action_dim` actions, the length of `lane_out`.
+            // SAFETY: `Program::new` checked the tape against `init.len() == lanes.len()`
+            // registers and `action_dim` actions, the length of `lane_out`.
             unsafe {
                 run(
                     &self.plan.tape,
@@ -351,9 +465,7 @@ impl<T: Real> Program<T> {
         }
     }
 
-    /// [`Program::act_batch`] with the checks of [`Program::act_checked`], reporting the first
-    /// offending row. All observations are checked before any row is evaluated.
-    pub fn act_batch_checked(&mut self, obs: &[T], actions: &mut [T]) -> Result<(), EvalError> {
+    fn act_batch_checked(&mut self, obs: &[T], actions: &mut [T]) -> Result<(), EvalError> {
         let rows = actions.len() / self.action_dim;
         if actions.len() != rows * self.action_dim {
             return Err(EvalError::ActionLength {

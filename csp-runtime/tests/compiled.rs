@@ -311,4 +311,75 @@ fn clones_share_the_plan_and_evaluate_on_their_own_threads_with_the_same_bits() 
     }
     let other = p.compile::<f64>().unwrap();
     assert!(!other.shares_plan_with(&single));
+
+    // One `&Program` for every thread, each with a scratch of its own: the same bits.
+    let shared = &single;
+    let results: Vec<Vec<f64>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..4)
+            .map(|t| {
+                let states = &states;
+                scope.spawn(move || {
+                    let mut scratch = shared.scratch();
+                    let mut out = vec![0.0; states.len()];
+                    let step = [1, 3, 7, 9][t];
+                    for i in (0..states.len()).map(|i| (i * step) % states.len()) {
+                        let mut a = [0.0];
+                        shared.act_with(&mut scratch, &states[i], &mut a);
+                        out[i] = a[0];
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for got in results {
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(g, w)| g.to_bits() == w.to_bits())
+        );
+    }
+    // The batch and checked forms agree with the program's own.
+    let flat: Vec<f64> = states.iter().flatten().copied().collect();
+    let mut scratch = single.scratch();
+    let mut batch = vec![0.0; states.len()];
+    single.act_batch_with(&mut scratch, &flat, &mut batch);
+    assert!(
+        batch
+            .iter()
+            .zip(&want)
+            .all(|(g, w)| g.to_bits() == w.to_bits())
+    );
+    let mut checked = vec![0.0; states.len()];
+    single
+        .act_batch_checked_with(&mut scratch, &flat, &mut checked)
+        .unwrap();
+    assert_eq!(batch, checked);
+    let mut a = [0.0];
+    single
+        .act_checked_with(&mut scratch, &states[5], &mut a)
+        .unwrap();
+    assert_eq!(a[0].to_bits(), want[5].to_bits());
+    assert!(
+        single
+            .act_checked_with(&mut scratch, &[f64::NAN, 0.0], &mut a)
+            .is_err()
+    );
+}
+
+#[test]
+#[should_panic(expected = "a scratch made by another program")]
+fn a_scratch_serves_only_its_own_program() {
+    let p = Policy::parse("version: 1\nobs x0\na0 = tanh(2*x0)\n").unwrap();
+    let (one, two) = (p.compile::<f32>().unwrap(), p.compile::<f32>().unwrap());
+    let mut foreign = two.scratch();
+    one.act_with(&mut foreign, &[1.0], &mut [0.0]);
+}
+
+#[test]
+fn programs_and_scratches_cross_threads() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<Program<f32>>();
+    send_sync::<csp_runtime::Scratch<f64>>();
 }
