@@ -68,9 +68,10 @@ def main():
     by_variant = defaultdict(list)
     print(
         "| family, seed | z from | own | far | shuffled | prior | own - far | own - prior "
-        "| path sets | coeff. spread | coeff. R^2 from task | saturated | probe R^2 |"
+        "| path sets | coeff. spread | coeff. R^2 from task | coeff. between / within | saturated "
+        "| probe R^2 |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (family, seed, variant), f in sorted(found.items()):
         a = json.loads(f.read_text())
         own, far, shuffled, prior = a["mean"]
@@ -80,6 +81,7 @@ def main():
             f"| {gap(a['own_minus_far'])} | {gap(a['own_minus_prior'])} "
             f"| {a['path_sets'] if a['path_sets'] is not None else '-'} "
             f"| {fmt(a['coefficient_spread'], pct=True)} | {fmt(a.get('coefficient_task_r2'), 2)} "
+            f"| {fmt(a.get('coefficient_variance_ratio'), 1)} "
             f"| {fmt(a.get('saturated_scores'), pct=True)} "
             f"| {fmt(a['probe_r2'], 2)} |"
         )

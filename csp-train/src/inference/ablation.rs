@@ -19,7 +19,8 @@
 //! too); path sets and coefficients exist only for the symbolic actor.
 
 use crate::inference::probe::{
-    PROBE_FOLDS, coefficient_spread, coefficient_task_r2, distinct_path_sets, probe_r2,
+    PROBE_FOLDS, coefficient_spread, coefficient_task_r2, coefficient_variance_ratio,
+    distinct_path_sets, probe_r2,
 };
 use crate::nets::host::HostActor;
 use crate::nets::policy::PolicyNets;
@@ -82,6 +83,11 @@ pub struct ContextAblation {
     /// parameters to the coefficient: whether the spread follows the task.
     #[serde(default)]
     pub coefficient_task_r2: Option<f64>,
+    /// Median over those coefficients of their between-task over within-task variance, the
+    /// within-task part over each test task's context draws (one per run): whether the tasks'
+    /// coefficients differ by more than a draw's noise, whatever the function of the task.
+    #[serde(default)]
+    pub coefficient_variance_ratio: Option<f64>,
     /// Fraction of the selector's scores beyond [`SATURATED_SCORE`] in magnitude (mean over
     /// test tasks): a saturated score gives every task the same decision on that path.
     #[serde(default)]
@@ -173,35 +179,53 @@ pub fn context_ablation(
         .iter()
         .map(|t| space.point(t))
         .collect::<Result<_>>()?;
-    let (path_sets, coefficient_spread, coefficient_task_r2, saturated_scores) = match model.arch()
-    {
+    let (
+        path_sets,
+        coefficient_spread,
+        coefficient_task_r2,
+        coefficient_variance_ratio,
+        saturated_scores,
+    ) = match model.arch() {
         Some(_) => {
             let (mut weights, mut masks) = (Vec::new(), Vec::new());
             let (mut saturated, mut scores) = (0usize, 0usize);
-            for zk in &z {
-                let HostActor::Symbolic { actions, .. } = model.host_actor(Some(zk))? else {
-                    unreachable!("a symbolic architecture has a symbolic actor")
-                };
-                weights.push(actions.iter().flat_map(|a| a.weights.clone()).collect());
-                for p in actions.iter().flat_map(|a| &a.probs) {
-                    saturated += ((p / (1.0 - p)).ln().abs() > SATURATED_SCORE) as usize;
-                    scores += 1;
+            // Every run's draw of each test task: the variance ratio's within-task part.
+            let mut draws: Vec<Vec<Vec<f32>>> = Vec::with_capacity(n);
+            for zs in &z_own {
+                let mut task_draws = Vec::with_capacity(zs.len());
+                for (r, zk) in zs.iter().enumerate() {
+                    let HostActor::Symbolic { actions, .. } = model.host_actor(Some(zk))? else {
+                        unreachable!("a symbolic architecture has a symbolic actor")
+                    };
+                    let w: Vec<f32> = actions.iter().flat_map(|a| a.weights.clone()).collect();
+                    task_draws.push(w.clone());
+                    if r > 0 {
+                        continue;
+                    }
+                    // The first run's draw is the task's formula for spread, R^2, masks.
+                    weights.push(w);
+                    for p in actions.iter().flat_map(|a| &a.probs) {
+                        saturated += ((p / (1.0 - p)).ln().abs() > SATURATED_SCORE) as usize;
+                        scores += 1;
+                    }
+                    masks.push(
+                        actions
+                            .iter()
+                            .flat_map(|a| a.probs.iter().map(|&p| is_selected(p)))
+                            .collect(),
+                    );
                 }
-                masks.push(
-                    actions
-                        .iter()
-                        .flat_map(|a| a.probs.iter().map(|&p| is_selected(p)))
-                        .collect(),
-                );
+                draws.push(task_draws);
             }
             (
                 Some(distinct_path_sets(&masks)),
                 coefficient_spread(&weights, &masks),
                 coefficient_task_r2(&test_points, &weights, &masks),
+                coefficient_variance_ratio(&draws, &masks),
                 Some(saturated as f64 / scores.max(1) as f64),
             )
         }
-        None => (None, None, None, None),
+        None => (None, None, None, None, None),
     };
     let mean = per_task
         .clone()
@@ -217,6 +241,7 @@ pub fn context_ablation(
         path_sets,
         coefficient_spread,
         coefficient_task_r2,
+        coefficient_variance_ratio,
         saturated_scores,
         probe_r2: probe,
         z_sd_across_tasks: z_sd(&z),
@@ -267,11 +292,12 @@ impl ContextAblation {
         );
         let opt = |v: Option<f64>, p: usize| v.map_or("-".into(), |x| format!("{x:.p$}"));
         s += &format!(
-            "  path sets {}, coefficient spread {} (R^2 from the task {}), saturated scores {}, probe R^2 (train tasks) {}, sd of z across test tasks {:.4}\n",
+            "  path sets {}, coefficient spread {} (R^2 from the task {}, between/within-task variance {}), saturated scores {}, probe R^2 (train tasks) {}, sd of z across test tasks {:.4}\n",
             self.path_sets.map_or("-".into(), |v| v.to_string()),
             self.coefficient_spread
                 .map_or("-".into(), |v| format!("{:.1} %", 100.0 * v)),
             opt(self.coefficient_task_r2, 2),
+            opt(self.coefficient_variance_ratio, 1),
             self.saturated_scores
                 .map_or("-".into(), |v| format!("{:.1} %", 100.0 * v)),
             opt(self.probe_r2, 3),

@@ -11,8 +11,9 @@
 //!   below 0 when it carries nothing about them.
 //! * [`distinct_path_sets`] and [`coefficient_spread`]: whether the deployed formulas of
 //!   different tasks use different paths, and how far their shared coefficients move.
-//! * [`coefficient_task_r2`]: whether that movement follows the task (the coefficients are a
-//!   function of its parameters) or is jitter.
+//! * [`coefficient_task_r2`] and [`coefficient_variance_ratio`]: whether that movement follows
+//!   the task (a linear function of its parameters; or, whatever the function, larger between
+//!   tasks than between context draws of one task) or is jitter.
 
 use nalgebra::DMatrix;
 
@@ -145,6 +146,30 @@ pub fn coefficient_task_r2(
     Some(median(&mut r2))
 }
 
+/// Whether the coefficients differ between tasks more than between context draws of one task:
+/// `weights[task][draw]` are the generated weights of each draw of z, `masks[task]` each task's
+/// deployed mask. For each weight kept by every task, [`variance_ratio`] over tasks and draws;
+/// the median of these. Unlike [`coefficient_task_r2`] it assumes no form for how the task sets
+/// a coefficient: well above 1 when each task gets coefficients of its own, about 1 or below
+/// when the spread between tasks is the draws' noise. `None` when no weight is kept by every
+/// task, or with fewer than two tasks or two draws per task.
+pub fn coefficient_variance_ratio(weights: &[Vec<Vec<f32>>], masks: &[Vec<bool>]) -> Option<f64> {
+    if weights.len() < 2 || weights.len() != masks.len() || weights.iter().any(|w| w.len() < 2) {
+        return None;
+    }
+    let mut ratios: Vec<f64> = (0..weights[0][0].len())
+        .filter(|&i| masks.iter().all(|m| m[i]))
+        .filter_map(|i| {
+            let groups: Vec<Vec<Vec<f32>>> = weights
+                .iter()
+                .map(|draws| draws.iter().map(|w| vec![w[i]]).collect())
+                .collect();
+            variance_ratio(&groups).filter(|r| r.is_finite())
+        })
+        .collect();
+    (!ratios.is_empty()).then(|| median(&mut ratios))
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let k = v.len();
@@ -255,6 +280,45 @@ mod tests {
         );
         assert_eq!(
             coefficient_task_r2(&points[..9], &follows[..9], &masks[..9]),
+            None
+        );
+    }
+
+    #[test]
+    fn the_coefficient_variance_ratio_tells_task_coefficients_from_draw_noise() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let masks = vec![vec![true, true, false]; 8];
+        // Eight tasks, four draws each: coefficients 0 and 1 set by the task (any function of
+        // it, here a square), plus draw noise ten times smaller.
+        let by_task: Vec<Vec<Vec<f32>>> = (0..8)
+            .map(|k| {
+                let c = (k as f32 * 0.3 - 1.0).powi(2);
+                (0..4)
+                    .map(|_| {
+                        let mut n = || 0.01 * rng.random_range(-1.0f32..1.0);
+                        vec![1.0 + 0.1 * c + n(), 2.0 - 0.1 * c + n(), 5.0]
+                    })
+                    .collect()
+            })
+            .collect();
+        let r = coefficient_variance_ratio(&by_task, &masks).unwrap();
+        assert!(r > 20.0, "{r}");
+        // The same noise and no task effect.
+        let noise: Vec<Vec<Vec<f32>>> = (0..8)
+            .map(|_| {
+                (0..4)
+                    .map(|_| {
+                        let mut n = || 0.01 * rng.random_range(-1.0f32..1.0);
+                        vec![1.0 + n(), 2.0 + n(), 5.0]
+                    })
+                    .collect()
+            })
+            .collect();
+        let r = coefficient_variance_ratio(&noise, &masks).unwrap();
+        assert!(r < 3.0, "{r}");
+        assert_eq!(coefficient_variance_ratio(&noise[..1], &masks[..1]), None);
+        assert_eq!(
+            coefficient_variance_ratio(&noise, &vec![vec![false; 3]; 8]),
             None
         );
     }
