@@ -4,7 +4,7 @@
 mod common;
 
 use csp_runtime::ops::{self, Op};
-use csp_runtime::{ErrorKind, EvalError, Expr, Metadata, Policy, Program, Real};
+use csp_runtime::{ErrorKind, EvalError, Expr, Metadata, Policy, Program, Real, Scratch};
 use proptest::prelude::*;
 
 fn run<T: Real>(p: &Policy, prog: &mut Program<T>, obs: &[f64]) -> (Vec<f64>, Vec<f64>) {
@@ -258,11 +258,49 @@ fn outputs_map_to_the_action_bounds() {
     assert_eq!(ops::div(1.0, 0.005), 0.0);
 }
 
+/// Runs each of `evaluators` on a thread of its own over every state, each in its own order
+/// (strides coprime to the count), so that no two register files are ever in the same state;
+/// the actions, per thread, in state order.
+fn on_threads<E: Send>(
+    states: &[[f64; 2]],
+    evaluators: Vec<E>,
+    act: impl Fn(&mut E, &[f64]) -> f64 + Sync,
+) -> Vec<Vec<f64>> {
+    let act = &act;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = evaluators
+            .into_iter()
+            .zip([1, 3, 7, 9])
+            .map(|(mut e, step)| {
+                scope.spawn(move || {
+                    let mut out = vec![0.0; states.len()];
+                    for i in (0..states.len()).map(|i| (i * step) % states.len()) {
+                        out[i] = act(&mut e, &states[i]);
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    })
+}
+
+fn assert_same_bits(results: &[Vec<f64>], want: &[f64]) {
+    for got in results {
+        assert!(
+            got.iter()
+                .zip(want)
+                .all(|(g, w)| g.to_bits() == w.to_bits())
+        );
+    }
+}
+
 #[test]
 fn clones_share_the_plan_and_evaluate_on_their_own_threads_with_the_same_bits() {
     fn send_sync<T: Send + Sync>() {}
     send_sync::<Program<f32>>();
     send_sync::<Program<f64>>();
+    send_sync::<Scratch<f64>>();
 
     let p = cartpole();
     let mut single = p.compile::<f64>().unwrap();
@@ -280,77 +318,33 @@ fn clones_share_the_plan_and_evaluate_on_their_own_threads_with_the_same_bits() 
             a[0]
         })
         .collect();
-    // One program per thread, all sharing one plan; each thread walks the states in its own
-    // order, so their register files are never in the same state at the same time.
-    let results: Vec<Vec<f64>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..4)
-            .map(|t| {
-                let mut prog = single.clone();
-                assert!(prog.shares_plan_with(&single));
-                let states = &states;
-                scope.spawn(move || {
-                    let mut out = vec![0.0; states.len()];
-                    let step = [1, 3, 7, 9][t]; // coprime to 400: a permutation
-                    for i in (0..states.len()).map(|i| (i * step) % states.len()) {
-                        let mut a = [0.0];
-                        prog.act(&states[i], &mut a);
-                        out[i] = a[0];
-                    }
-                    out
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    // Four clones, each on its own thread, all sharing one plan.
+    let clones: Vec<Program<f64>> = (0..4).map(|_| single.clone()).collect();
+    assert!(clones.iter().all(|c| c.shares_plan_with(&single)));
+    let results = on_threads(&states, clones, |prog, s| {
+        let mut a = [0.0];
+        prog.act(s, &mut a);
+        a[0]
     });
-    for got in results {
-        assert!(
-            got.iter()
-                .zip(&want)
-                .all(|(g, w)| g.to_bits() == w.to_bits())
-        );
-    }
+    assert_same_bits(&results, &want);
     let other = p.compile::<f64>().unwrap();
     assert!(!other.shares_plan_with(&single));
 
     // One `&Program` for every thread, each with a scratch of its own: the same bits.
     let shared = &single;
-    let results: Vec<Vec<f64>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..4)
-            .map(|t| {
-                let states = &states;
-                scope.spawn(move || {
-                    let mut scratch = shared.scratch();
-                    let mut out = vec![0.0; states.len()];
-                    let step = [1, 3, 7, 9][t];
-                    for i in (0..states.len()).map(|i| (i * step) % states.len()) {
-                        let mut a = [0.0];
-                        shared.act_with(&mut scratch, &states[i], &mut a);
-                        out[i] = a[0];
-                    }
-                    out
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    let scratches: Vec<Scratch<f64>> = (0..4).map(|_| shared.scratch()).collect();
+    let results = on_threads(&states, scratches, |scratch, s| {
+        let mut a = [0.0];
+        shared.act_with(scratch, s, &mut a);
+        a[0]
     });
-    for got in results {
-        assert!(
-            got.iter()
-                .zip(&want)
-                .all(|(g, w)| g.to_bits() == w.to_bits())
-        );
-    }
+    assert_same_bits(&results, &want);
     // The batch and checked forms agree with the program's own.
     let flat: Vec<f64> = states.iter().flatten().copied().collect();
     let mut scratch = single.scratch();
     let mut batch = vec![0.0; states.len()];
     single.act_batch_with(&mut scratch, &flat, &mut batch);
-    assert!(
-        batch
-            .iter()
-            .zip(&want)
-            .all(|(g, w)| g.to_bits() == w.to_bits())
-    );
+    assert_same_bits(&[batch.clone()], &want);
     let mut checked = vec![0.0; states.len()];
     single
         .act_batch_checked_with(&mut scratch, &flat, &mut checked)
@@ -375,11 +369,4 @@ fn a_scratch_serves_only_its_own_program() {
     let (one, two) = (p.compile::<f32>().unwrap(), p.compile::<f32>().unwrap());
     let mut foreign = two.scratch();
     one.act_with(&mut foreign, &[1.0], &mut [0.0]);
-}
-
-#[test]
-fn programs_and_scratches_cross_threads() {
-    fn send_sync<T: Send + Sync>() {}
-    send_sync::<Program<f32>>();
-    send_sync::<csp_runtime::Scratch<f64>>();
 }
