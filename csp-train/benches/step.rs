@@ -19,7 +19,9 @@
 use anyhow::Result;
 use candle_core::{Device, Tensor};
 use csp_envs::EnvSpec;
-use csp_train::config::{PolicyKind, Setting, TrainConfig, family_defaults};
+use csp_train::config::{
+    ConfigOverrides, PolicyKind, Setting, TrainConfig, family_defaults, resolve,
+};
 use csp_train::nets::actor::Actor;
 use csp_train::nets::noise::Noise;
 use csp_train::rollout::collect::{TaskBuffers, ZSource, collect};
@@ -345,14 +347,17 @@ fn cases() -> Result<Vec<Case>> {
     ];
     for (family, obs, act) in FAMILY_SIZES {
         for policy in [PolicyKind::Symbolic, PolicyKind::Mlp] {
-            let mut cfg = family_defaults(family, Setting::Cpu)?;
-            cfg.policy = policy;
-            // As `resolve` does: `actor_z_grad`'s default follows the actor. The PyTorch
-            // comparison (tools/torch_step/compare.py) detaches z, as its PyTorch step does.
-            cfg.actor_z_grad = match std::env::var("CSP_BENCH_ACTOR_Z_GRAD").as_deref() {
-                Ok("false") => false,
-                _ => cfg.default_actor_z_grad(),
+            // Resolved as `csp-train --env F --policy P` would be, so each actor gets its own
+            // defaults. The PyTorch comparison (tools/torch_step/compare.py) detaches z, as its
+            // PyTorch steps do.
+            let flags = ConfigOverrides {
+                env: Some(family.into()),
+                policy: Some(policy),
+                actor_z_grad: (std::env::var("CSP_BENCH_ACTOR_Z_GRAD").as_deref() == Ok("false"))
+                    .then_some(false),
+                ..ConfigOverrides::default()
             };
+            let cfg = resolve(&flags, None)?;
             let actor = match policy {
                 PolicyKind::Symbolic => "CSP",
                 PolicyKind::Mlp => "PEARL",
