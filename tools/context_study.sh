@@ -15,6 +15,8 @@
 #   oracle    --context oracle: z is the task's standardised true parameters, no encoder
 #   zgrad     --actor-z-grad: the actor loss also trains the encoder through z (the default)
 #   mlp       --policy mlp: PEARL's neural actor (reads z as an input)
+#   lowkl     --kl-weight 0.1: the KL term at PEARL's and the authors' code's weight (the
+#             appendix's table and the default say 1.0), z not detached
 #   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
 #             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
 #             the same as `--setting cpu-long`; `encoder-10x`)
@@ -35,7 +37,8 @@ flags() {
         oracle) echo "--context oracle" ;;
         zgrad) echo "--actor-z-grad true" ;;
         mlp) echo "--policy mlp" ;;
-        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp)" >&2; exit 2 ;;
+        lowkl) echo "--actor-z-grad true --kl-weight 0.1" ;;
+        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl)" >&2; exit 2 ;;
     esac
 }
 

@@ -17,6 +17,7 @@ use crate::nets::host::{HostActor, HostMlp};
 use crate::nets::nn::{Init, Mlp};
 use crate::nets::noise::Noise;
 use crate::nets::params::ParamStore;
+use crate::nets::symbolic::mask::relaxed_masked_weights;
 use crate::nets::symbolic::network::SymbolicNet;
 use crate::nets::symbolic::ops::clamp;
 use crate::nets::symbolic::params::{ActionParams, PathParams, SymbolicParams};
@@ -314,33 +315,34 @@ impl SymbolicActor {
         let arch = self.net.arch();
         let (nw, nb) = (arch.n_weights(), arch.n_biases());
         let pp = self.params.params(z, t, track)?;
-        let (s, masks) = match mode {
+        // The masked weights, `[S, T, A, nw]`.
+        let hard = |masks: Tensor| masks.broadcast_mul(&pp.weights.unsqueeze(0)?);
+        let (s, masked) = match mode {
             MaskMode::Relaxed { samples, tau } => {
                 let l = noise.logistic(&[samples, t, a, nw])?;
-                let x = (pp.logits.unsqueeze(0)?.broadcast_add(&l)? / tau)?;
-                (samples, candle_nn::ops::sigmoid(&x)?)
+                let fused = self.net.is_fused();
+                let masked = relaxed_masked_weights(&pp.logits, &pp.weights, &l, tau, fused)?;
+                (samples, masked)
             }
             MaskMode::Sampled => {
                 let u = noise.uniform(&[1, t, a, nw])?;
-                (
-                    1,
-                    u.lt(&pp.probs.detach().unsqueeze(0)?)?
-                        .to_dtype(pp.weights.dtype())?,
-                )
+                let masks = u
+                    .lt(&pp.probs.detach().unsqueeze(0)?)?
+                    .to_dtype(pp.weights.dtype())?;
+                (1, hard(masks)?)
             }
-            MaskMode::Deterministic => (
-                1,
-                pp.probs
+            MaskMode::Deterministic => {
+                let masks = pp
+                    .probs
                     .detach()
                     .gt(f64::from(csp_runtime::arch::SELECT_THRESHOLD))?
                     .to_dtype(pp.weights.dtype())?
-                    .unsqueeze(0)?,
-            ),
+                    .unsqueeze(0)?;
+                (1, hard(masks)?)
+            }
         };
         let g = s * t * a;
-        let weights = masks
-            .broadcast_mul(&pp.weights.unsqueeze(0)?)?
-            .reshape((g, nw))?;
+        let weights = masked.reshape((g, nw))?;
         let biases = pp
             .biases
             .unsqueeze(0)?

@@ -137,10 +137,17 @@ impl SymbolicNet {
     }
 
     /// This network evaluated with candle's tensor operations and autograd on every device
-    /// (the reference the fused CPU operation is compared against).
+    /// (the reference the fused CPU operations are compared against); the actor's relaxed
+    /// masks follow it.
     pub fn autograd_only(mut self) -> Self {
         self.fused = false;
         self
+    }
+
+    /// Whether fused CPU operations may be used (the network's, and the actor's relaxed masks,
+    /// [`super::mask`]); false after [`Self::autograd_only`].
+    pub fn is_fused(&self) -> bool {
+        self.fused
     }
 
     /// Whether a forward pass on `weights` runs the fused CPU operation.
