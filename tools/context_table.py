@@ -4,7 +4,9 @@ tools/context_study.sh writes under runs/context/<family>/<variant>/seed<S>/, th
 family and variant with two seeds or more, the test across seeds: the mean own - far (and the
 own return) over seeds, its standard error, Student's t with seeds - 1 degrees of freedom, and
 how many seeds have own > far. A seed is one sample: the test tasks within a run share its
-training, so the seed-to-seed spread is the noise the gain must beat.
+training, so the seed-to-seed spread is the noise the gain must beat. Last, for every two
+variants of one family at the same budget (the same `-<N>x` suffix, or none) with two seeds or
+more in common, the paired test: the differences of own return and of own - far, seed by seed.
 
     python3 tools/context_table.py [ROOT...]
 
@@ -66,6 +68,7 @@ def main():
     if not found:
         sys.exit(f"no ablation.json under {', '.join(map(str, roots))} (run tools/context_study.sh first)")
     by_variant = defaultdict(list)
+    by_seed = {}
     print(
         "| family, seed | z from | own | far | shuffled | prior | own - far | own - prior "
         "| path sets | coeff. spread | coeff. R^2 from task | coeff. between / within | saturated "
@@ -76,6 +79,7 @@ def main():
         a = json.loads(f.read_text())
         own, far, shuffled, prior = a["mean"]
         by_variant[(family, variant)].append((own, a["own_minus_far"]["mean"]))
+        by_seed[(family, variant, seed)] = (own, a["own_minus_far"]["mean"])
         print(
             f"| {family}, {seed} | {variant} | {own:.1f} | {far:.1f} | {shuffled:.1f} | {prior:.1f} "
             f"| {gap(a['own_minus_far'])} | {gap(a['own_minus_prior'])} "
@@ -101,6 +105,47 @@ def main():
         print(
             f"| {family} | {variant} | {n} | {own_m:.1f} ± {own_se:.1f} "
             f"| {gap_m:+.1f} ± {gap_se:.1f} | {t_stat:.2f}{mark} | {wins} of {n} |"
+        )
+
+
+    print_paired(by_seed)
+
+
+def budget(variant):
+    """The `-<N>x` suffix of a variant's name ('' at the CPU setting's budget)."""
+    m = re.search(r"-\d+x$", variant)
+    return m.group(0) if m else ""
+
+
+def print_paired(by_seed):
+    """The paired test of every two variants of a family at one budget with >= 2 common seeds."""
+    variants = sorted({(f, v) for f, v, _ in by_seed})
+    rows = []
+    for i, (family, a) in enumerate(variants):
+        for family_b, b in variants[i + 1 :]:
+            if family_b != family or budget(a) != budget(b):
+                continue
+            seeds = sorted(s for f, v, s in by_seed if f == family and v == a and (f, b, s) in by_seed)
+            if len(seeds) < 2:
+                continue
+            own = [by_seed[(family, a, s)][0] - by_seed[(family, b, s)][0] for s in seeds]
+            gain = [by_seed[(family, a, s)][1] - by_seed[(family, b, s)][1] for s in seeds]
+            rows.append((family, a, b, seeds, mean_se(own), mean_se(gain)))
+    if not rows:
+        return
+    print()
+    print("| family | variant - variant | seeds | own return, paired | t | own - far, paired | t |")
+    print("|---|---|---|---|---|---|---|")
+    for family, a, b, seeds, (om, ose), (gm, gse) in rows:
+        crit = T_CRIT_05[min(len(seeds) - 1, len(T_CRIT_05)) - 1]
+
+        def t(m, se):
+            v = m / se if se > 0 else math.inf
+            return f"{v:.2f}{' (p < 0.05)' if abs(v) > crit else ''}"
+
+        print(
+            f"| {family} | {a} - {b} | {len(seeds)} | {om:+.1f} ± {ose:.1f} | {t(om, ose)} "
+            f"| {gm:+.1f} ± {gse:.1f} | {t(gm, gse)} |"
         )
 
 

@@ -66,6 +66,29 @@ pub(crate) fn cpu_slice<'a, T: WithDType>(
     slice(s.as_slice::<T>()?, layout)
 }
 
+/// A `CustomOp3`'s CPU forward pass on three inputs of one float type: `f32_op` or `f64_op`
+/// on their contiguous elements, by the first input's type (`name` for the error otherwise).
+pub(crate) fn float_map3(
+    name: &str,
+    [(s1, l1), (s2, l2), (s3, l3)]: [(&CpuStorage, &Layout); 3],
+    f32_op: impl FnOnce(&[f32], &[f32], &[f32]) -> Vec<f32>,
+    f64_op: impl FnOnce(&[f64], &[f64], &[f64]) -> Vec<f64>,
+) -> candle_core::Result<CpuStorage> {
+    Ok(match s1 {
+        CpuStorage::F32(_) => CpuStorage::F32(f32_op(
+            cpu_slice(s1, l1)?,
+            cpu_slice(s2, l2)?,
+            cpu_slice(s3, l3)?,
+        )),
+        CpuStorage::F64(_) => CpuStorage::F64(f64_op(
+            cpu_slice(s1, l1)?,
+            cpu_slice(s2, l2)?,
+            cpu_slice(s3, l3)?,
+        )),
+        _ => bail!("{name}: f32 or f64 only"),
+    })
+}
+
 /// The contiguous elements of a storage of one float type, to write in place.
 pub(crate) fn slice_mut<'a, T>(
     data: &'a mut [T],
@@ -172,6 +195,18 @@ impl InplaceOp2 for ReluGrad {
     }
 }
 
+/// The bit patterns of `t`'s elements, widened to `f64` (exact for `f32`): how the fused
+/// operations' tests compare them with candle's.
+#[cfg(test)]
+pub(crate) fn bits(t: &Tensor) -> Vec<u64> {
+    let v: Vec<f64> = t
+        .flatten_all()
+        .and_then(|t| t.to_dtype(candle_core::DType::F64))
+        .and_then(|t| t.to_vec1())
+        .unwrap();
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -191,16 +226,6 @@ mod tests {
             .unwrap()
             .to_dtype(dtype)
             .unwrap()
-    }
-
-    /// The bit patterns of `t`'s elements, widened to `f64` (exact for `f32`).
-    fn bits(t: &Tensor) -> Vec<u64> {
-        let v: Vec<f64> = t
-            .flatten_all()
-            .and_then(|t| t.to_dtype(DType::F64))
-            .and_then(|t| t.to_vec1())
-            .unwrap();
-        v.iter().map(|x| x.to_bits()).collect()
     }
 
     fn same_bits(a: &Tensor, b: &Tensor) {

@@ -28,7 +28,7 @@
 //! (mask sample, task, action dimension) on the `T` tasks' states without copying each task's
 //! states `S x A` times.
 
-use crate::nets::fused::cpu_slice;
+use crate::nets::fused::float_map3;
 use anyhow::Result;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use csp_runtime::ops::{
@@ -176,21 +176,12 @@ impl CustomOp3 for SymbolicOp {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let d = self.dims(l1.shape(), l2.shape(), l3.shape())?;
         let shape = Shape::from((d.groups, d.batch + 1));
-        let storage = match s1 {
-            CpuStorage::F32(_) => CpuStorage::F32(self.forward_all::<f32>(
-                cpu_slice(s1, l1)?,
-                cpu_slice(s2, l2)?,
-                cpu_slice(s3, l3)?,
-                d,
-            )),
-            CpuStorage::F64(_) => CpuStorage::F64(self.forward_all::<f64>(
-                cpu_slice(s1, l1)?,
-                cpu_slice(s2, l2)?,
-                cpu_slice(s3, l3)?,
-                d,
-            )),
-            _ => candle_core::bail!("fused symbolic network: f32 or f64 only"),
-        };
+        let storage = float_map3(
+            "fused symbolic network",
+            [(s1, l1), (s2, l2), (s3, l3)],
+            |w, b, x| self.forward_all(w, b, x, d),
+            |w, b, x| self.forward_all(w, b, x, d),
+        )?;
         Ok((storage, shape))
     }
 

@@ -17,7 +17,7 @@
 //! the operator path to the bit (tested below). Off the CPU, and for other dtypes or layouts,
 //! [`relaxed_masked_weights`] falls back to the operators.
 
-use crate::nets::fused::cpu_slice;
+use crate::nets::fused::{cpu_slice, float_map3};
 use anyhow::Result;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use num_traits::Float;
@@ -118,19 +118,12 @@ impl CustomOp3 for RelaxedMask {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let storage = match s1 {
-            CpuStorage::F32(_) => CpuStorage::F32(self.forward::<f32>(
-                cpu_slice(s1, l1)?,
-                cpu_slice(s2, l2)?,
-                cpu_slice(s3, l3)?,
-            )),
-            CpuStorage::F64(_) => CpuStorage::F64(self.forward::<f64>(
-                cpu_slice(s1, l1)?,
-                cpu_slice(s2, l2)?,
-                cpu_slice(s3, l3)?,
-            )),
-            _ => candle_core::bail!("relaxed mask: f32 or f64 only"),
-        };
+        let storage = float_map3(
+            "relaxed mask",
+            [(s1, l1), (s2, l2), (s3, l3)],
+            |lg, w, e| self.forward(lg, w, e),
+            |lg, w, e| self.forward(lg, w, e),
+        )?;
         Ok((storage, l3.shape().clone()))
     }
 
@@ -181,6 +174,7 @@ impl RelaxedMask {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nets::fused::bits;
     use candle_core::{Device, Var};
 
     /// Logits, weights and noise with both signs and saturating values, `[S, T, A, n]`.
@@ -203,15 +197,6 @@ mod tests {
         let noise = mk(grid(s * t * a * n, 5, 0.37), &[s, t, a, n]);
         let upstream = mk(grid(s * t * a * n, 13, 0.11), &[s, t, a, n]);
         (logits, weights, noise, upstream)
-    }
-
-    fn bits(t: &Tensor) -> Vec<u64> {
-        let v: Vec<f64> = t
-            .flatten_all()
-            .and_then(|t| t.to_dtype(DType::F64))
-            .and_then(|t| t.to_vec1())
-            .unwrap();
-        v.iter().map(|x| x.to_bits()).collect()
     }
 
     #[test]
