@@ -12,6 +12,10 @@
 //!   x 10 tasks x 2 actions) and Half-Cheetah-vel (architecture B, 20 inputs, 2 x 16 x 6), 128
 //!   states per task: the weight gradient of `sum(f * r) + penalty`, through autograd and
 //!   through the fused operation.
+//! * The actor loss's relaxed masks on the generated weights
+//!   (`csp_train::nets::symbolic::mask`) at the same sizes: the gradients of `sum(w_masked * r)`
+//!   with respect to the selector's logits and the weights, through candle's operators and
+//!   through the fused operation (equal to the bit).
 //!
 //! The two forms alternate in rounds and the medians of the rounds are compared, so a slow
 //! spell of the shared machine hits both. Threads and allocator are the `csp-train` binary's:
@@ -22,6 +26,7 @@ use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use csp_runtime::SymbolicArch;
 use csp_train::nets::fused::{bias_relu, relu_grad};
+use csp_train::nets::symbolic::mask::relaxed_masked_weights;
 use csp_train::nets::symbolic::network::SymbolicNet;
 use std::time::Instant;
 
@@ -105,7 +110,47 @@ fn main() -> Result<()> {
         SymbolicArch::architecture_b(20),
         (2 * 16, 16, 6),
     )?;
+    relaxed_masks("lunar lander", (2, 10, 2), SymbolicArch::architecture_a(8))?;
+    relaxed_masks(
+        "Half-Cheetah-vel",
+        (2, 16, 6),
+        SymbolicArch::architecture_b(20),
+    )?;
     Ok(())
+}
+
+/// The gradients of `sum(sigmoid((logits + noise) / tau) * w * r)` with respect to the logits
+/// and the weights of `tasks x actions` networks with `samples` masks each, through candle's
+/// operators and through the fused operation.
+fn relaxed_masks(
+    name: &str,
+    (samples, tasks, actions): (usize, usize, usize),
+    arch: SymbolicArch,
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let per_task = (tasks, actions, arch.n_weights());
+    let all = (samples, tasks, actions, arch.n_weights());
+    let logits = Var::from_tensor(&Tensor::randn(0f32, 2.0, per_task, &dev)?)?;
+    let w = Var::from_tensor(&Tensor::randn(0f32, 0.5, per_task, &dev)?)?;
+    let noise = Tensor::randn(0f32, 1.0, all, &dev)?;
+    let r = Tensor::randn(0f32, 1.0, all, &dev)?;
+    let grads = |fused: bool| -> Result<Tensor> {
+        let masked = relaxed_masked_weights(logits.as_tensor(), w.as_tensor(), &noise, 0.5, fused)?;
+        let g = (masked * &r)?.sum_all()?.backward()?;
+        let get = |v: &Var| g.get(v.as_tensor()).expect("a gradient").clone();
+        Ok(Tensor::stack(&[get(&logits), get(&w)], 0)?)
+    };
+    let diff = (grads(false)? - grads(true)?)?.abs()?.max_all()?;
+    assert_eq!(
+        diff.to_scalar::<f32>()?,
+        0.0,
+        "the fused masks differ from candle's"
+    );
+    println!(
+        "relaxed masks, {name}: {samples} x {tasks} x {actions} x {} weights, forward + backward, f32 (equal to the bit)",
+        arch.n_weights()
+    );
+    compare("candle ops", &|| grads(false), "fused", &|| grads(true))
 }
 
 /// The weight gradient of `sum(f * r) + penalty` of `samples_tasks x actions` networks on

@@ -7,9 +7,9 @@
 //! four passes forward (a broadcast add, the division by `tau`, the sigmoid, a broadcast
 //! product) and about a dozen backward (each operator's gradient, the sums over the `S`
 //! samples, a zeroed buffer per gradient that is then added to), each over the whole
-//! `[S, T, A, n]` tensor: on Half-Cheetah-vel's CPU setting 300,000 elements, about 4 ms of a
-//! gradient step's 46. Here the forward pass is one pass, and the backward pass one more that
-//! recomputes the sigmoid and writes both gradients.
+//! `[S, T, A, n]` tensor: on Half-Cheetah-vel's CPU setting 270,000 elements. Here the forward
+//! pass is one pass that keeps the masks, and the backward pass one more that reads them and
+//! writes both gradients.
 //!
 //! Element by element the passes do candle's arithmetic in candle's order (the division is
 //! `x * (1 / tau) + 0`, the sigmoid `1 / (exp(-x) + 1)`, its derivative `g * ((1 - m) * m)`,
@@ -21,6 +21,7 @@ use crate::nets::fused::{cpu_slice, float_map3};
 use anyhow::Result;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use num_traits::Float;
+use std::sync::{Mutex, PoisonError};
 
 /// `sigmoid((logits + noise) / tau) * weights`: `logits`, `weights`: `[T, A, n]`; `noise`:
 /// `[S, T, A, n]`; the result `[S, T, A, n]`. `fused = false` keeps candle's operators (the
@@ -41,7 +42,10 @@ pub fn relaxed_masked_weights(
         && noise.rank() == logits.rank() + 1
         && noise.dims()[1..] == *logits.dims();
     if fusable {
-        let op = RelaxedMask { inv_tau: 1.0 / tau };
+        let op = RelaxedMask {
+            inv_tau: 1.0 / tau,
+            masks: Mutex::new(None),
+        };
         return Ok(logits.contiguous()?.apply_op3(
             &weights.contiguous()?,
             &noise.contiguous()?,
@@ -55,6 +59,9 @@ pub fn relaxed_masked_weights(
 /// The fused operation on `(logits, weights, noise)`; `bwd` is its hand-written gradient.
 struct RelaxedMask {
     inv_tau: f64,
+    /// The masks of the forward pass, `[S, T, A, n]`, kept for the backward pass (which would
+    /// otherwise compute every sigmoid again).
+    masks: Mutex<Option<CpuStorage>>,
 }
 
 /// candle's sigmoid of `(logit + noise) / tau`, operation by operation.
@@ -65,18 +72,26 @@ fn mask<T: Float + WithDType>(logit: T, noise: T, inv_tau: T) -> T {
 }
 
 impl RelaxedMask {
+    /// The masked weights; the masks are kept in `self.masks`.
     fn forward<T: Float + WithDType>(&self, lg: &[T], w: &[T], noise: &[T]) -> Vec<T> {
         let inv_tau = T::from_f64(self.inv_tau);
         let n = lg.len();
-        noise
+        let masks: Vec<T> = noise
             .chunks_exact(n)
             .flat_map(|sample| {
                 sample
                     .iter()
-                    .zip(lg.iter().zip(w))
-                    .map(move |(&e, (&l, &w))| mask(l, e, inv_tau) * w)
+                    .zip(lg)
+                    .map(move |(&e, &l)| mask(l, e, inv_tau))
             })
-            .collect()
+            .collect();
+        let out = masks
+            .chunks_exact(n)
+            .flat_map(|m| m.iter().zip(w).map(|(&m, &w)| m * w))
+            .collect();
+        *self.masks.lock().unwrap_or_else(PoisonError::into_inner) =
+            Some(T::to_cpu_storage_owned(masks));
+        out
     }
 
     /// `(d logits, d weights)` for the result's gradient `grad`.
@@ -89,11 +104,16 @@ impl RelaxedMask {
     ) -> (Vec<T>, Vec<T>) {
         let inv_tau = T::from_f64(self.inv_tau);
         let n = lg.len();
+        let kept = self.masks.lock().unwrap_or_else(PoisonError::into_inner);
+        let kept = kept.as_ref().and_then(|m| m.as_slice::<T>().ok());
         let mut d_logits = vec![T::zero(); n];
         let mut d_weights = vec![T::zero(); n];
-        for (sample, g) in noise.chunks_exact(n).zip(grad.chunks_exact(n)) {
+        for (k, (sample, g)) in noise.chunks_exact(n).zip(grad.chunks_exact(n)).enumerate() {
             for i in 0..n {
-                let m = mask(lg[i], sample[i], inv_tau);
+                let m = match kept {
+                    Some(m) => m[k * n + i],
+                    None => mask(lg[i], sample[i], inv_tau),
+                };
                 d_weights[i] += g[i] * m;
                 let dm = g[i] * w[i];
                 let dx = dm * ((T::one() - m) * m);
