@@ -16,6 +16,10 @@
 //!   (`csp_train::nets::symbolic::mask`) at the same sizes: the gradients of `sum(w_masked * r)`
 //!   with respect to the selector's logits and the weights, through candle's operators and
 //!   through the fused operation (equal to the bit).
+//! * A bias through autograd (`csp_train::nets::fused::bias_add` against `broadcast_add`):
+//!   the bias gradient of `sum((x W + b) * r)` for the encoder's first layer at the CPU setting
+//!   (10 tasks x 100 context rows, 128 wide) and a layer of PEARL's actor (10 x 128 states, 300
+//!   wide).
 //!
 //! The two forms alternate in rounds and the medians of the rounds are compared, so a slow
 //! spell of the shared machine hits both. Threads and allocator are the `csp-train` binary's:
@@ -25,7 +29,7 @@
 use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use csp_runtime::SymbolicArch;
-use csp_train::nets::fused::{bias_relu, relu_grad};
+use csp_train::nets::fused::{bias_add, bias_relu, relu_grad};
 use csp_train::nets::symbolic::mask::relaxed_masked_weights;
 use csp_train::nets::symbolic::network::SymbolicNet;
 use std::time::Instant;
@@ -116,7 +120,35 @@ fn main() -> Result<()> {
         (2, 16, 6),
         SymbolicArch::architecture_b(20),
     )?;
+    bias_gradient("encoder layer", 1000, 128)?;
+    bias_gradient("PEARL actor layer", 1280, 300)?;
     Ok(())
+}
+
+/// The bias gradient of `sum((h + b) * r)` for `h: [rows, width]`, through `broadcast_add`
+/// and through `bias_add` (equal to the bit).
+fn bias_gradient(name: &str, rows: usize, width: usize) -> Result<()> {
+    let dev = Device::Cpu;
+    let h = Tensor::randn(0f32, 1.0, (rows, width), &dev)?;
+    let b = Var::from_tensor(&Tensor::randn(0f32, 0.1, width, &dev)?)?;
+    let r = Tensor::randn(0f32, 1.0, (rows, width), &dev)?;
+    let grad = |fused: bool| -> Result<Tensor> {
+        let y = if fused {
+            bias_add(&h, b.as_tensor())?
+        } else {
+            h.broadcast_add(b.as_tensor())?
+        };
+        let g = (y * &r)?.sum_all()?.backward()?;
+        Ok(g.get(b.as_tensor()).expect("a gradient").clone())
+    };
+    let diff = (grad(false)? - grad(true)?)?.abs()?.max_all()?;
+    assert_eq!(
+        diff.to_scalar::<f32>()?,
+        0.0,
+        "bias_add differs from broadcast_add"
+    );
+    println!("bias, {name}: {rows} x {width}, forward + backward, f32 (equal to the bit)");
+    compare("broadcast_add", &|| grad(false), "bias_add", &|| grad(true))
 }
 
 /// The gradients of `sum(sigmoid((logits + noise) / tau) * w * r)` with respect to the logits

@@ -9,12 +9,19 @@
 //! 2-core machine the fused forward was 1.16x and the fused backward 1.08x
 //! faster with 2 threads (5.67 against 4.90 ms, 6.11 against 5.64 ms), 1.05x and 1.03x with 1.
 //!
+//! [`bias_add`] is the bias of the layers that candle's autograd differentiates (the encoder,
+//! the standard-deviation network, PEARL's actor, the generator and selector): its forward
+//! pass is candle's `broadcast_add`, its backward pass sums the gradient over the rows in one
+//! pass in row order, where candle's sum over a leading dimension computes an index per
+//! element (20x slower on a `[1000, 128]` gradient); both add in the same order, so the bias
+//! gradient is candle's to the bit.
+//!
 //! Each fused step computes, element by element, exactly candle's operations (`(y + b).max(0)`;
 //! `g * (f32::from(x > 0) - f32::from(x < 0))`), so training is bit for bit what it was. Off
 //! the CPU, and for layouts the kernels do not handle, they fall back to those operators.
 
 use anyhow::Result;
-use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, WithDType, bail};
+use candle_core::{CpuStorage, CustomOp2, InplaceOp2, Layout, Shape, Tensor, WithDType, bail};
 
 /// `relu(y + b)` for `y: [rows, out]` and `b: [out]`, overwriting `y` where it can.
 ///
@@ -38,6 +45,108 @@ pub fn relu_grad(g: Tensor, x: &Tensor) -> Result<Tensor> {
         Ok(g)
     } else {
         Ok((g * x.sign()?)?)
+    }
+}
+
+/// `h + b` for `h: [rows, out]` (any leading shape) with `b: [out]`, or `h: [M, N, out]` with
+/// `b: [M, 1, out]` (one bias row per ensemble member), tracked by autograd: candle's
+/// `broadcast_add` with a fast bias gradient on the CPU (the module's doc).
+pub fn bias_add(h: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let dims = h.dims();
+    let out = dims.last().copied().unwrap_or(0);
+    let members = match b.dims() {
+        [o] if *o == out => Some(1),
+        [m, 1, o] if dims.len() == 3 && dims[0] == *m && *o == out => Some(*m),
+        _ => None,
+    };
+    let float = matches!(h.dtype(), candle_core::DType::F32 | candle_core::DType::F64);
+    match members {
+        Some(members) if h.device().is_cpu() && float && h.dtype() == b.dtype() && out > 0 => Ok(h
+            .contiguous()?
+            .apply_op2(&b.contiguous()?, BiasAdd { members, out })?),
+        _ => Ok(h.broadcast_add(b)?),
+    }
+}
+
+/// [`bias_add`]'s operation: `members` blocks of rows, each with its own bias row of `out`.
+struct BiasAdd {
+    members: usize,
+    out: usize,
+}
+
+impl BiasAdd {
+    fn forward<T: WithDType>(&self, h: &[T], b: &[T]) -> Vec<T> {
+        let block = h.len() / self.members;
+        let mut y = Vec::with_capacity(h.len());
+        for (rows, b) in h.chunks_exact(block).zip(b.chunks_exact(self.out)) {
+            for row in rows.chunks_exact(self.out) {
+                y.extend(row.iter().zip(b).map(|(&v, &c)| v + c));
+            }
+        }
+        y
+    }
+
+    /// The bias gradient: each member's rows of `grad` summed from zero, row after row.
+    fn bias_grad<T: WithDType>(&self, grad: &[T]) -> Vec<T> {
+        let block = grad.len() / self.members;
+        let mut db = vec![T::zero(); self.members * self.out];
+        for (rows, d) in grad.chunks_exact(block).zip(db.chunks_exact_mut(self.out)) {
+            for row in rows.chunks_exact(self.out) {
+                for (acc, &g) in d.iter_mut().zip(row) {
+                    *acc += g;
+                }
+            }
+        }
+        db
+    }
+}
+
+impl CustomOp2 for BiasAdd {
+    fn name(&self) -> &'static str {
+        "bias-add"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let storage = match (s1, s2) {
+            (CpuStorage::F32(h), CpuStorage::F32(b)) => {
+                CpuStorage::F32(self.forward(slice(h, l1)?, slice(b, l2)?))
+            }
+            (CpuStorage::F64(h), CpuStorage::F64(b)) => {
+                CpuStorage::F64(self.forward(slice(h, l1)?, slice(b, l2)?))
+            }
+            _ => bail!("bias add: two f32 or two f64 tensors"),
+        };
+        Ok((storage, l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _h: &Tensor,
+        b: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        let grad = grad.contiguous()?;
+        let db = {
+            let (storage, layout) = grad.storage_and_layout();
+            let (shape, dev) = (b.shape(), b.device());
+            match &*storage {
+                candle_core::Storage::Cpu(CpuStorage::F32(g)) => {
+                    Tensor::from_vec(self.bias_grad(slice(g, layout)?), shape, dev)?
+                }
+                candle_core::Storage::Cpu(CpuStorage::F64(g)) => {
+                    Tensor::from_vec(self.bias_grad(slice(g, layout)?), shape, dev)?
+                }
+                _ => bail!("bias add: the gradient is not an f32 or f64 CPU tensor"),
+            }
+        };
+        Ok((Some(grad), Some(db)))
     }
 }
 
@@ -248,6 +357,46 @@ mod tests {
             let x = grid(5, 6, dtype);
             let want = (&g * x.sign().unwrap()).unwrap();
             same_bits(&relu_grad(g.copy().unwrap(), &x).unwrap(), &want);
+        }
+    }
+
+    #[test]
+    fn the_bias_add_and_its_gradients_equal_candles_to_the_bit() {
+        use candle_core::Var;
+        // A linear layer's bias, and an ensemble's (one row per member), in both float types.
+        for (h_shape, b_shape) in [(&[37, 6][..], &[6][..]), (&[3, 11, 5], &[3, 1, 5])] {
+            for dtype in [DType::F32, DType::F64] {
+                let n: usize = h_shape.iter().product();
+                let h = Var::from_tensor(&grid(1, n, dtype).reshape(h_shape).unwrap()).unwrap();
+                let m: usize = b_shape.iter().product();
+                let b = grid(1, m, dtype).affine(0.7, 0.3).unwrap();
+                let b = Var::from_tensor(&b.reshape(b_shape).unwrap()).unwrap();
+                let up = grid(1, n, dtype)
+                    .affine(-0.4, 0.05)
+                    .unwrap()
+                    .reshape(h_shape)
+                    .unwrap();
+                let run = |fused: bool| {
+                    let y = if fused {
+                        bias_add(h.as_tensor(), b.as_tensor()).unwrap()
+                    } else {
+                        h.as_tensor().broadcast_add(b.as_tensor()).unwrap()
+                    };
+                    // Other uses of h and b, whose gradients add to the bias add's.
+                    let other = (h.as_tensor().sqr().unwrap().sum_all().unwrap()
+                        + b.as_tensor().sum_all().unwrap())
+                    .unwrap();
+                    let loss = ((&y * &up).unwrap().sum_all().unwrap() + other).unwrap();
+                    let g = loss.backward().unwrap();
+                    let get = |v: &Var| bits(g.get(v.as_tensor()).unwrap());
+                    (bits(&y), get(&h), get(&b))
+                };
+                assert_eq!(
+                    run(true),
+                    run(false),
+                    "{h_shape:?} + {b_shape:?}, {dtype:?}"
+                );
+            }
         }
     }
 

@@ -3,9 +3,12 @@
 //! these. (The critics, where most of the time goes, have their own hand-written backward pass
 //! in [`crate::nets::critic`].)
 //!
+//! Their biases are added by [`bias_add`], whose backward pass is candle's, faster.
+//!
 //! Each layer has a `forward(x, track)`: with `track = false` it reads detached copies of its
 //! parameters, so no autograd graph is recorded (data collection, target actions).
 
+use crate::nets::fused::bias_add;
 use crate::nets::params::ParamStore;
 use anyhow::Result;
 use candle_core::{Tensor, Var};
@@ -63,8 +66,7 @@ impl Linear {
     }
 
     pub fn forward(&self, x: &Tensor, track: bool) -> Result<Tensor> {
-        Ok(x.matmul(&param(&self.w, track))?
-            .broadcast_add(&param(&self.b, track))?)
+        bias_add(&x.matmul(&param(&self.w, track))?, &param(&self.b, track))
     }
 
     pub fn weight(&self) -> &Var {
@@ -184,9 +186,7 @@ impl EnsembleMlp {
         let mut h = x.clone();
         let last = self.layers.len() - 1;
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = h
-                .matmul(&param(w, track))?
-                .broadcast_add(&param(b, track))?;
+            h = bias_add(&h.matmul(&param(w, track))?, &param(b, track))?;
             if i < last {
                 h = h.relu()?;
             }

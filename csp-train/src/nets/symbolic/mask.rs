@@ -76,19 +76,16 @@ impl RelaxedMask {
     fn forward<T: Float + WithDType>(&self, lg: &[T], w: &[T], noise: &[T]) -> Vec<T> {
         let inv_tau = T::from_f64(self.inv_tau);
         let n = lg.len();
-        let masks: Vec<T> = noise
-            .chunks_exact(n)
-            .flat_map(|sample| {
-                sample
-                    .iter()
-                    .zip(lg)
-                    .map(move |(&e, &l)| mask(l, e, inv_tau))
-            })
-            .collect();
-        let out = masks
-            .chunks_exact(n)
-            .flat_map(|m| m.iter().zip(w).map(|(&m, &w)| m * w))
-            .collect();
+        let (mut masks, mut out) = (
+            Vec::with_capacity(noise.len()),
+            Vec::with_capacity(noise.len()),
+        );
+        for sample in noise.chunks_exact(n) {
+            masks.extend(sample.iter().zip(lg).map(|(&e, &l)| mask(l, e, inv_tau)));
+        }
+        for m in masks.chunks_exact(n) {
+            out.extend(m.iter().zip(w).map(|(&m, &w)| m * w));
+        }
         *self.masks.lock().unwrap_or_else(PoisonError::into_inner) =
             Some(T::to_cpu_storage_owned(masks));
         out
