@@ -19,7 +19,7 @@
 #             appendix's table and the default say 1.0), z not detached
 #   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
 #             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
-#             the same as `--setting cpu-long`; `encoder-10x`)
+#             `lowkl-5x`, the same as `--setting cpu-long`; `encoder-10x`)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 family=${1:?usage: tools/context_study.sh FAMILY SEED}

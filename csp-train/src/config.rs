@@ -25,9 +25,9 @@ use std::path::Path;
 pub enum Setting {
     /// Sized to train in minutes on a 2-core CPU.
     Cpu,
-    /// The CPU setting with five times the gradient steps per iteration: the budget at which
-    /// the context chooses the formula on lunar lander and Half-Cheetah-vel (half an hour to
-    /// an hour a run on one core).
+    /// The CPU setting with five times the gradient steps per iteration and the KL weight of
+    /// PEARL's code (0.1): the budget at which the context chooses the formula on lunar lander
+    /// and Half-Cheetah-vel (half an hour to an hour a run on one core).
     CpuLong,
     /// The paper's numbers; needs a GPU-days budget.
     Paper,
@@ -46,6 +46,12 @@ impl Setting {
 
 /// Gradient steps per iteration of `cpu-long` over those of `cpu`.
 pub const CPU_LONG_STEPS_FACTOR: usize = 5;
+
+/// `cpu-long`'s KL weight beta: PEARL's and the authors' code's value (the appendix's table
+/// says 1.0, the other settings' default). At `cpu-long` it raised the test return on lunar
+/// lander (4 seeds) and Half-Cheetah-vel (2 seeds) with the same context gain (csp-train's
+/// README, "The study").
+pub const CPU_LONG_KL_WEIGHT: f64 = 0.1;
 
 /// Which actor is trained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
@@ -388,6 +394,7 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
     }
     if setting == Setting::CpuLong {
         c.train_steps_per_iteration *= CPU_LONG_STEPS_FACTOR;
+        c.kl_weight = CPU_LONG_KL_WEIGHT;
     }
     c.actor_z_grad = c.default_actor_z_grad();
     Ok(c)
@@ -683,7 +690,7 @@ mod tests {
     }
 
     #[test]
-    fn cpu_long_is_the_cpu_setting_with_five_times_the_steps() {
+    fn cpu_long_is_the_cpu_setting_with_five_times_the_steps_and_the_lower_kl_weight() {
         for family in csp_envs::FAMILY_NAMES {
             let cpu = family_defaults(family, Setting::Cpu).unwrap();
             let mut long = family_defaults(family, Setting::CpuLong).unwrap();
@@ -692,9 +699,13 @@ mod tests {
                 CPU_LONG_STEPS_FACTOR * cpu.train_steps_per_iteration
             );
             assert!(long.actor_z_grad && cpu.actor_z_grad, "{family}");
-            (long.train_steps_per_iteration, long.setting) =
-                (cpu.train_steps_per_iteration, cpu.setting);
-            assert_eq!(long, cpu, "{family}: only the steps differ");
+            assert_eq!((long.kl_weight, cpu.kl_weight), (CPU_LONG_KL_WEIGHT, 1.0));
+            (long.train_steps_per_iteration, long.kl_weight, long.setting) =
+                (cpu.train_steps_per_iteration, cpu.kl_weight, cpu.setting);
+            assert_eq!(
+                long, cpu,
+                "{family}: only the steps and the KL weight differ"
+            );
             assert!(
                 !family_defaults(family, Setting::Paper)
                     .unwrap()
