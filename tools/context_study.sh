@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The context study: trains variants of one family and seed (CPU setting) into
 # runs/context/<family>/<variant>/seed<S>, then runs the context ablation on each
-# (`csp-train evaluate --context-ablation`, 5 runs per task and condition, seed 12345), writing
+# (`csp-train evaluate --context-ablation`, ABLATION_RUNS runs per task and condition, default 5,
+# seed 12345), writing
 # ablation.json beside each run and printing its report. A finished run is not trained again
 # and an unfinished one is resumed, so the script can be stopped and started again.
 #
@@ -27,6 +28,7 @@ seed=${2:?usage: tools/context_study.sh FAMILY SEED}
 VARIANTS=${VARIANTS:-"encoder oracle zgrad"}
 ROOT=${ROOT:-runs/context}
 JOBS=${JOBS:-1}
+ABLATION_RUNS=${ABLATION_RUNS:-5}
 
 flags() {
     case $1 in
@@ -84,6 +86,6 @@ wait
 for v in $VARIANTS; do
     dir=$ROOT/$family/$v/seed$seed
     echo "== $dir"
-    "$bin" evaluate --run "$dir" --context-ablation --runs 5 --seed 12345 \
+    "$bin" evaluate --run "$dir" --context-ablation --runs "$ABLATION_RUNS" --seed 12345 \
         --json "$dir/ablation.json" --plot "$dir/ablation.png"
 done

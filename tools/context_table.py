@@ -70,18 +70,18 @@ def main():
     by_variant = defaultdict(list)
     by_seed = {}
     print(
-        "| family, seed | z from | own | far | shuffled | prior | own - far | own - prior "
+        "| family, seed | z from | runs | own | far | shuffled | prior | own - far | own - prior "
         "| path sets | coeff. spread | coeff. R^2 from task | coeff. between / within | saturated "
         "| probe R^2 |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (family, seed, variant), f in sorted(found.items()):
         a = json.loads(f.read_text())
         own, far, shuffled, prior = a["mean"]
         by_variant[(family, variant)].append((own, a["own_minus_far"]["mean"]))
         by_seed[(family, variant, seed)] = (own, a["own_minus_far"]["mean"])
         print(
-            f"| {family}, {seed} | {variant} | {own:.1f} | {far:.1f} | {shuffled:.1f} | {prior:.1f} "
+            f"| {family}, {seed} | {variant} | {a['runs']} | {own:.1f} | {far:.1f} | {shuffled:.1f} | {prior:.1f} "
             f"| {gap(a['own_minus_far'])} | {gap(a['own_minus_prior'])} "
             f"| {a['path_sets'] if a['path_sets'] is not None else '-'} "
             f"| {fmt(a['coefficient_spread'], pct=True)} | {fmt(a.get('coefficient_task_r2'), 2)} "

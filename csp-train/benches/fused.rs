@@ -17,9 +17,10 @@
 //!   with respect to the selector's logits and the weights, through candle's operators and
 //!   through the fused operation (equal to the bit).
 //! * A bias through autograd (`csp_train::nets::fused::bias_add` against `broadcast_add`):
-//!   the bias gradient of `sum((x W + b) * r)` for the encoder's first layer at the CPU setting
+//!   the gradients of `sum((h + b) * r)` for the encoder's first layer at the CPU setting
 //!   (10 tasks x 100 context rows, 128 wide) and a layer of PEARL's actor (10 x 128 states, 300
-//!   wide).
+//!   wide); and a hidden layer's bias and ReLU (`bias_add_relu` against `broadcast_add` then
+//!   `relu`), `sum(relu(h + b) * r)`, at the same sizes.
 //!
 //! The two forms alternate in rounds and the medians of the rounds are compared, so a slow
 //! spell of the shared machine hits both. Threads and allocator are the `csp-train` binary's:
@@ -29,7 +30,7 @@
 use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use csp_runtime::SymbolicArch;
-use csp_train::nets::fused::{bias_add, bias_relu, relu_grad};
+use csp_train::nets::fused::{bias_add, bias_add_relu, bias_relu, relu_grad};
 use csp_train::nets::symbolic::mask::relaxed_masked_weights;
 use csp_train::nets::symbolic::network::SymbolicNet;
 use std::time::Instant;
@@ -120,35 +121,47 @@ fn main() -> Result<()> {
         (2, 16, 6),
         SymbolicArch::architecture_b(20),
     )?;
-    bias_gradient("encoder layer", 1000, 128)?;
-    bias_gradient("PEARL actor layer", 1280, 300)?;
+    for relu in [false, true] {
+        bias_gradient("encoder layer", 1000, 128, relu)?;
+        bias_gradient("PEARL actor layer", 1280, 300, relu)?;
+    }
     Ok(())
 }
 
-/// The bias gradient of `sum((h + b) * r)` for `h: [rows, width]`, through `broadcast_add`
-/// and through `bias_add` (equal to the bit).
-fn bias_gradient(name: &str, rows: usize, width: usize) -> Result<()> {
+/// The gradients of `sum((h + b) * r)` (`sum(relu(h + b) * r)` with `relu`) with respect to
+/// `h: [rows, width]` and `b`, through candle's operators and through `bias_add`
+/// (`bias_add_relu`), equal to the bit.
+fn bias_gradient(name: &str, rows: usize, width: usize, relu: bool) -> Result<()> {
     let dev = Device::Cpu;
-    let h = Tensor::randn(0f32, 1.0, (rows, width), &dev)?;
+    let h = Var::from_tensor(&Tensor::randn(0f32, 1.0, (rows, width), &dev)?)?;
     let b = Var::from_tensor(&Tensor::randn(0f32, 0.1, width, &dev)?)?;
     let r = Tensor::randn(0f32, 1.0, (rows, width), &dev)?;
-    let grad = |fused: bool| -> Result<Tensor> {
-        let y = if fused {
-            bias_add(&h, b.as_tensor())?
-        } else {
-            h.broadcast_add(b.as_tensor())?
+    let (h_t, b_t) = (h.as_tensor(), b.as_tensor());
+    let grads = |fused: bool| -> Result<(Tensor, Tensor)> {
+        let y = match (fused, relu) {
+            (true, false) => bias_add(h_t, b_t)?,
+            (true, true) => bias_add_relu(h_t, b_t)?,
+            (false, false) => h_t.broadcast_add(b_t)?,
+            (false, true) => h_t.broadcast_add(b_t)?.relu()?,
         };
         let g = (y * &r)?.sum_all()?.backward()?;
-        Ok(g.get(b.as_tensor()).expect("a gradient").clone())
+        let get = |t: &Tensor| g.get(t).expect("a gradient").clone();
+        Ok((get(h_t), get(b_t)))
     };
-    let diff = (grad(false)? - grad(true)?)?.abs()?.max_all()?;
-    assert_eq!(
-        diff.to_scalar::<f32>()?,
-        0.0,
-        "bias_add differs from broadcast_add"
-    );
-    println!("bias, {name}: {rows} x {width}, forward + backward, f32 (equal to the bit)");
-    compare("broadcast_add", &|| grad(false), "bias_add", &|| grad(true))
+    let ((dh0, db0), (dh1, db1)) = (grads(false)?, grads(true)?);
+    for (a, b) in [(dh0, dh1), (db0, db1)] {
+        let diff = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;
+        assert_eq!(diff, 0.0, "the fused bias differs from candle's operators");
+    }
+    let (what, candle, fused) = if relu {
+        ("bias + ReLU", "broadcast_add + relu", "bias_add_relu")
+    } else {
+        ("bias", "broadcast_add", "bias_add")
+    };
+    println!("{what}, {name}: {rows} x {width}, forward + backward, f32 (equal to the bit)");
+    compare(candle, &|| Ok(grads(false)?.1), fused, &|| {
+        Ok(grads(true)?.1)
+    })
 }
 
 /// The gradients of `sum(sigmoid((logits + noise) / tau) * w * r)` with respect to the logits

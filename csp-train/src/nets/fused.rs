@@ -14,7 +14,11 @@
 //! pass is candle's `broadcast_add`, its backward pass sums the gradient over the rows in one
 //! pass in row order, where candle's sum over a leading dimension computes an index per
 //! element (20x slower on a `[1000, 128]` gradient); both add in the same order, so the bias
-//! gradient is candle's to the bit.
+//! gradient is candle's to the bit. [`bias_add_relu`] is the same with the hidden layers' ReLU
+//! in the same pass: candle's ReLU costs a pass forward, and backward four more over the
+//! layer's output (`x >= 0` against a zeroed tensor, its conversion to floats, the product
+//! with the gradient, the gradient's accumulation into a zeroed buffer); here the backward
+//! pass is one pass that writes the masked gradient and sums it into the bias gradient.
 //!
 //! Each fused step computes, element by element, exactly candle's operations (`(y + b).max(0)`;
 //! `g * (f32::from(x > 0) - f32::from(x < 0))`), so training is bit for bit what it was. Off
@@ -52,6 +56,16 @@ pub fn relu_grad(g: Tensor, x: &Tensor) -> Result<Tensor> {
 /// `b: [M, 1, out]` (one bias row per ensemble member), tracked by autograd: candle's
 /// `broadcast_add` with a fast bias gradient on the CPU (the module's doc).
 pub fn bias_add(h: &Tensor, b: &Tensor) -> Result<Tensor> {
+    bias_add_then(h, b, false)
+}
+
+/// `relu(h + b)`, shapes as [`bias_add`]'s, tracked by autograd: candle's `broadcast_add`
+/// then `relu`, with both in one pass forward and backward on the CPU (the module's doc).
+pub fn bias_add_relu(h: &Tensor, b: &Tensor) -> Result<Tensor> {
+    bias_add_then(h, b, true)
+}
+
+fn bias_add_then(h: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
     let dims = h.dims();
     let out = dims.last().copied().unwrap_or(0);
     let members = match b.dims() {
@@ -63,27 +77,63 @@ pub fn bias_add(h: &Tensor, b: &Tensor) -> Result<Tensor> {
     match members {
         Some(members) if h.device().is_cpu() && float && h.dtype() == b.dtype() && out > 0 => Ok(h
             .contiguous()?
-            .apply_op2(&b.contiguous()?, BiasAdd { members, out })?),
+            .apply_op2(&b.contiguous()?, BiasAdd { members, out, relu })?),
+        _ if relu => Ok(h.broadcast_add(b)?.relu()?),
         _ => Ok(h.broadcast_add(b)?),
     }
 }
 
-/// [`bias_add`]'s operation: `members` blocks of rows, each with its own bias row of `out`.
+/// [`bias_add`]'s and [`bias_add_relu`]'s operation: `members` blocks of rows, each with its
+/// own bias row of `out`, then the ReLU if `relu`.
 struct BiasAdd {
     members: usize,
     out: usize,
+    relu: bool,
 }
 
 impl BiasAdd {
-    fn forward<T: WithDType>(&self, h: &[T], b: &[T]) -> Vec<T> {
+    fn forward<T: WithDType + num_traits::Float>(&self, h: &[T], b: &[T]) -> Vec<T> {
         let block = h.len() / self.members;
         let mut y = Vec::with_capacity(h.len());
         for (rows, b) in h.chunks_exact(block).zip(b.chunks_exact(self.out)) {
             for row in rows.chunks_exact(self.out) {
-                y.extend(row.iter().zip(b).map(|(&v, &c)| v + c));
+                if self.relu {
+                    // candle's relu: `max(v, 0)`.
+                    y.extend(
+                        row.iter()
+                            .zip(b)
+                            .map(|(&v, &c)| num_traits::Float::max(v + c, T::zero())),
+                    );
+                } else {
+                    y.extend(row.iter().zip(b).map(|(&v, &c)| v + c));
+                }
             }
         }
         y
+    }
+
+    /// The gradient through the ReLU, `grad * [h + b >= 0]`, as candle's relu backward takes
+    /// it (it passes the gradient at exactly 0).
+    fn relu_grad<T: WithDType + num_traits::Float>(&self, h: &[T], b: &[T], grad: &[T]) -> Vec<T> {
+        let block = h.len() / self.members;
+        let mut d = Vec::with_capacity(h.len());
+        for ((rows, g), b) in h
+            .chunks_exact(block)
+            .zip(grad.chunks_exact(block))
+            .zip(b.chunks_exact(self.out))
+        {
+            for (row, g) in rows.chunks_exact(self.out).zip(g.chunks_exact(self.out)) {
+                d.extend(row.iter().zip(g).zip(b).map(|((&v, &g), &c)| {
+                    let on = if v + c >= T::zero() {
+                        T::one()
+                    } else {
+                        T::zero()
+                    };
+                    g * on
+                }));
+            }
+        }
+        d
     }
 
     /// The bias gradient: each member's rows of `grad` summed from zero, row after row.
@@ -98,6 +148,46 @@ impl BiasAdd {
             }
         }
         db
+    }
+
+    /// `(d h, d b)` for the result's gradient `grad` (contiguous CPU tensors).
+    fn backward<T: WithDType + num_traits::Float>(
+        &self,
+        h: &Tensor,
+        b: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let dh = if self.relu {
+            let (hs, hl) = h.storage_and_layout();
+            let (bs, bl) = b.storage_and_layout();
+            let (gs, gl) = grad.storage_and_layout();
+            let d = match (&*hs, &*bs, &*gs) {
+                (
+                    candle_core::Storage::Cpu(hc),
+                    candle_core::Storage::Cpu(bc),
+                    candle_core::Storage::Cpu(gc),
+                ) => self.relu_grad(
+                    cpu_slice::<T>(hc, hl)?,
+                    cpu_slice::<T>(bc, bl)?,
+                    cpu_slice::<T>(gc, gl)?,
+                ),
+                _ => bail!("bias add: CPU tensors only"),
+            };
+            Tensor::from_vec(d, h.shape(), h.device())?
+        } else {
+            grad.clone()
+        };
+        let db = {
+            let (storage, layout) = dh.storage_and_layout();
+            match &*storage {
+                candle_core::Storage::Cpu(s) => {
+                    let db = self.bias_grad(cpu_slice::<T>(s, layout)?);
+                    Tensor::from_vec(db, b.shape(), b.device())?
+                }
+                _ => bail!("bias add: the gradient is not a CPU tensor"),
+            }
+        };
+        Ok((dh, db))
     }
 }
 
@@ -127,26 +217,18 @@ impl CustomOp2 for BiasAdd {
 
     fn bwd(
         &self,
-        _h: &Tensor,
+        h: &Tensor,
         b: &Tensor,
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let grad = grad.contiguous()?;
-        let db = {
-            let (storage, layout) = grad.storage_and_layout();
-            let (shape, dev) = (b.shape(), b.device());
-            match &*storage {
-                candle_core::Storage::Cpu(CpuStorage::F32(g)) => {
-                    Tensor::from_vec(self.bias_grad(slice(g, layout)?), shape, dev)?
-                }
-                candle_core::Storage::Cpu(CpuStorage::F64(g)) => {
-                    Tensor::from_vec(self.bias_grad(slice(g, layout)?), shape, dev)?
-                }
-                _ => bail!("bias add: the gradient is not an f32 or f64 CPU tensor"),
-            }
+        let (dh, db) = match h.dtype() {
+            candle_core::DType::F32 => self.backward::<f32>(h, b, &grad)?,
+            candle_core::DType::F64 => self.backward::<f64>(h, b, &grad)?,
+            dt => bail!("bias add: unsupported dtype {dt:?}"),
         };
-        Ok((Some(grad), Some(db)))
+        Ok((Some(dh), Some(db)))
     }
 }
 
@@ -363,13 +445,16 @@ mod tests {
     #[test]
     fn the_bias_add_and_its_gradients_equal_candles_to_the_bit() {
         use candle_core::Var;
-        // A linear layer's bias, and an ensemble's (one row per member), in both float types.
-        for (h_shape, b_shape) in [(&[37, 6][..], &[6][..]), (&[3, 11, 5], &[3, 1, 5])] {
+        // A linear layer's bias, and an ensemble's (one row per member), in both float types,
+        // without and with the ReLU. The bias has zeros of both signs, so some pre-activations
+        // are exactly zero (where candle's relu passes the gradient) and one is NaN.
+        let shapes = [(&[37, 6][..], &[6][..]), (&[3, 11, 5], &[3, 1, 5])];
+        for ((h_shape, b_shape), relu) in shapes.into_iter().flat_map(|s| [(s, false), (s, true)]) {
             for dtype in [DType::F32, DType::F64] {
                 let n: usize = h_shape.iter().product();
                 let h = Var::from_tensor(&grid(1, n, dtype).reshape(h_shape).unwrap()).unwrap();
                 let m: usize = b_shape.iter().product();
-                let b = grid(1, m, dtype).affine(0.7, 0.3).unwrap();
+                let b = grid(1, m, dtype).affine(0.7, 0.0).unwrap();
                 let b = Var::from_tensor(&b.reshape(b_shape).unwrap()).unwrap();
                 let up = grid(1, n, dtype)
                     .affine(-0.4, 0.05)
@@ -377,10 +462,12 @@ mod tests {
                     .reshape(h_shape)
                     .unwrap();
                 let run = |fused: bool| {
-                    let y = if fused {
-                        bias_add(h.as_tensor(), b.as_tensor()).unwrap()
-                    } else {
-                        h.as_tensor().broadcast_add(b.as_tensor()).unwrap()
+                    let (ht, bt) = (h.as_tensor(), b.as_tensor());
+                    let y = match (fused, relu) {
+                        (true, false) => bias_add(ht, bt).unwrap(),
+                        (true, true) => bias_add_relu(ht, bt).unwrap(),
+                        (false, false) => ht.broadcast_add(bt).unwrap(),
+                        (false, true) => ht.broadcast_add(bt).unwrap().relu().unwrap(),
                     };
                     // Other uses of h and b, whose gradients add to the bias add's.
                     let other = (h.as_tensor().sqr().unwrap().sum_all().unwrap()
@@ -394,7 +481,7 @@ mod tests {
                 assert_eq!(
                     run(true),
                     run(false),
-                    "{h_shape:?} + {b_shape:?}, {dtype:?}"
+                    "{h_shape:?} + {b_shape:?}, relu {relu}, {dtype:?}"
                 );
             }
         }

@@ -8,7 +8,7 @@
 //! Each layer has a `forward(x, track)`: with `track = false` it reads detached copies of its
 //! parameters, so no autograd graph is recorded (data collection, target actions).
 
-use crate::nets::fused::bias_add;
+use crate::nets::fused::{bias_add, bias_add_relu};
 use crate::nets::params::ParamStore;
 use anyhow::Result;
 use candle_core::{Tensor, Var};
@@ -67,6 +67,11 @@ impl Linear {
 
     pub fn forward(&self, x: &Tensor, track: bool) -> Result<Tensor> {
         bias_add(&x.matmul(&param(&self.w, track))?, &param(&self.b, track))
+    }
+
+    /// `relu(x W + b)`: a hidden layer, the bias and the ReLU in one operation.
+    pub fn forward_relu(&self, x: &Tensor, track: bool) -> Result<Tensor> {
+        bias_add_relu(&x.matmul(&param(&self.w, track))?, &param(&self.b, track))
     }
 
     pub fn weight(&self) -> &Var {
@@ -128,10 +133,11 @@ impl Mlp {
         let mut h = x.clone();
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h, track)?;
-            if i < last {
-                h = h.relu()?;
-            }
+            h = if i < last {
+                l.forward_relu(&h, track)?
+            } else {
+                l.forward(&h, track)?
+            };
         }
         Ok(h)
     }
@@ -186,10 +192,12 @@ impl EnsembleMlp {
         let mut h = x.clone();
         let last = self.layers.len() - 1;
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = bias_add(&h.matmul(&param(w, track))?, &param(b, track))?;
-            if i < last {
-                h = h.relu()?;
-            }
+            let y = h.matmul(&param(w, track))?;
+            h = if i < last {
+                bias_add_relu(&y, &param(b, track))?
+            } else {
+                bias_add(&y, &param(b, track))?
+            };
         }
         Ok(h)
     }
