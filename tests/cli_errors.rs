@@ -190,6 +190,45 @@ fn csp_export_bad_models_usage_refusals_and_unwritable_output() {
 }
 
 #[test]
+fn evaluate_on_a_given_task_scores_it_as_the_run_scores_its_own() {
+    // The run's first test task given by its parameters: the same task on the same RNG
+    // stream, so the same return to the printed digit.
+    let exe = binary("csp-train");
+    let dir = tempfile::tempdir().unwrap();
+    let model = shipped_model();
+    let model = model.to_str().unwrap();
+    let common = ["evaluate", "--run", model, "--runs", "1", "--seed", "7"];
+    let out = run(
+        &exe,
+        &[&common[..], &["--tasks", "test"]].concat(),
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let first = stdout
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("test task  0 "))
+        .expect("a line for test task 0");
+    let (task, ret) = first.rsplit_once(": ").unwrap();
+    let out = run(&exe, &[&common[..], &["--task", task]].concat(), dir.path());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let want = format!("given task  0 {task}: {ret}");
+    assert!(
+        stdout.lines().any(|l| l.trim() == want),
+        "expected `{want}` in:\n{stdout}"
+    );
+}
+
+#[test]
 fn csp_train_errors_are_one_line_and_exit_1() {
     let exe = binary("csp-train");
     let dir = tempfile::tempdir().unwrap();
@@ -256,6 +295,13 @@ fn csp_train_errors_are_one_line_and_exit_1() {
         "csp-train",
         &["--tasks: expected test, train or all, got `bogus`"],
     );
+
+    let out = run(
+        &exe,
+        &["evaluate", "--run", model, "--task", r#"{"lenght": 1}"#],
+        d,
+    );
+    fails(&out, 1, "csp-train", &["unknown field `lenght`"]);
 
     let args = [
         "collect-context",

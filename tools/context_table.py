@@ -3,7 +3,9 @@
 tools/context_study.sh writes under runs/context/<family>/<variant>/seed<S>/, then, for every
 family and variant with two seeds or more, the test across seeds: the mean own - far (and the
 own return) over seeds, its standard error, Student's t with seeds - 1 degrees of freedom, and
-how many seeds have own > far. A seed is one sample: the test tasks within a run share its
+how many seeds have own > far; and the same test of own - shuffled, whose foreign formulas are
+the test tasks' own in another order, so how good each formula is cancels and what is left is
+whether a formula suits its own task better than the others. A seed is one sample: the test tasks within a run share its
 training, so the seed-to-seed spread is the noise the gain must beat. Last, for every two
 variants of one family at the same budget (the same `-<N>x` suffix, or none) with two seeds or
 more in common, the paired test: the differences of own return and of own - far, seed by seed.
@@ -78,7 +80,9 @@ def main():
     for (family, seed, variant), f in sorted(found.items()):
         a = json.loads(f.read_text())
         own, far, shuffled, prior = a["mean"]
-        by_variant[(family, variant)].append((own, a["own_minus_far"]["mean"]))
+        by_variant[(family, variant)].append(
+            (own, a["own_minus_far"]["mean"], a["own_minus_shuffled"]["mean"])
+        )
         by_seed[(family, variant, seed)] = (own, a["own_minus_far"]["mean"])
         print(
             f"| {family}, {seed} | {variant} | {a['runs']} | {own:.1f} | {far:.1f} | {shuffled:.1f} | {prior:.1f} "
@@ -92,19 +96,27 @@ def main():
     across = [(k, v) for k, v in sorted(by_variant.items()) if len(v) >= 2]
     if across:
         print()
-        print("| family | z from | seeds | own return | own - far | t | own > far |")
-        print("|---|---|---|---|---|---|---|")
+        print(
+            "| family | z from | seeds | own return | own - far | t | own > far "
+            "| own - shuffled | t |"
+        )
+        print("|---|---|---|---|---|---|---|---|---|")
     for (family, variant), runs in across:
         n = len(runs)
         own_m, own_se = mean_se([r[0] for r in runs])
         gap_m, gap_se = mean_se([r[1] for r in runs])
-        t_stat = gap_m / gap_se if gap_se > 0 else math.inf
+        shuf_m, shuf_se = mean_se([r[2] for r in runs])
         crit = T_CRIT_05[min(n - 1, len(T_CRIT_05)) - 1]
-        mark = " (p < 0.05)" if abs(t_stat) > crit else ""
+
+        def t(m, se):
+            v = m / se if se > 0 else math.inf
+            return f"{v:.2f}{' (p < 0.05)' if abs(v) > crit else ''}"
+
         wins = sum(r[1] > 0 for r in runs)
         print(
             f"| {family} | {variant} | {n} | {own_m:.1f} ± {own_se:.1f} "
-            f"| {gap_m:+.1f} ± {gap_se:.1f} | {t_stat:.2f}{mark} | {wins} of {n} |"
+            f"| {gap_m:+.1f} ± {gap_se:.1f} | {t(gap_m, gap_se)} | {wins} of {n} "
+            f"| {shuf_m:+.1f} ± {shuf_se:.1f} | {t(shuf_m, shuf_se)} |"
         )
 
 

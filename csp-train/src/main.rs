@@ -197,6 +197,11 @@ struct EvaluateArgs {
     /// Which tasks: `test`, `train` or `all`.
     #[arg(long, default_value = "test")]
     tasks: String,
+    /// Instead of the run's tasks, this one (its parameters as JSON, e.g. '{"gravity": -5.0}'):
+    /// how a policy does away from the tasks it was trained or tested on, such as a
+    /// single-task policy on another task.
+    #[arg(long, conflicts_with_all = ["tasks", "context_ablation"])]
+    task: Option<String>,
     /// Evaluation runs per task (default: the run's eval_runs).
     #[arg(long)]
     runs: Option<usize>,
@@ -333,7 +338,18 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
     let p = TrainedPolicy::load(&a.run, &dev)?;
     let family = csp_envs::family(&p.config.env)?;
     let runs = a.runs.unwrap_or(p.config.eval_runs);
+    let given: Vec<csp_envs::Task> = match &a.task {
+        Some(json) => {
+            let task = serde_json::from_str(json)
+                .with_context(|| format!("--task: expected a JSON object, got `{json}`"))?;
+            // Refused before anything is printed: the family names the bad field.
+            family.make_env()?.set_task(&task)?;
+            vec![task]
+        }
+        None => Vec::new(),
+    };
     let sets: Vec<(&str, &Vec<csp_envs::Task>)> = match a.tasks.as_str() {
+        _ if a.task.is_some() => vec![("given", &given)],
         "test" => vec![("test", &p.tasks.test)],
         "train" => vec![("train", &p.tasks.train)],
         "all" => vec![("train", &p.tasks.train), ("test", &p.tasks.test)],

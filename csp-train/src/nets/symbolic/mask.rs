@@ -81,11 +81,10 @@ impl RelaxedMask {
             Vec::with_capacity(noise.len()),
         );
         for sample in noise.chunks_exact(n) {
-            for ((&e, &l), &w) in sample.iter().zip(lg).zip(w) {
-                let m = mask(l, e, inv_tau);
-                masks.push(m);
-                out.push(m * w);
-            }
+            masks.extend(sample.iter().zip(lg).map(|(&e, &l)| mask(l, e, inv_tau)));
+        }
+        for m in masks.chunks_exact(n) {
+            out.extend(m.iter().zip(w).map(|(&m, &w)| m * w));
         }
         *self.masks.lock().unwrap_or_else(PoisonError::into_inner) =
             Some(T::to_cpu_storage_owned(masks));
