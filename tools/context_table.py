@@ -108,15 +108,11 @@ def main():
         shuf_m, shuf_se = mean_se([r[2] for r in runs])
         crit = T_CRIT_05[min(n - 1, len(T_CRIT_05)) - 1]
 
-        def t(m, se):
-            v = m / se if se > 0 else math.inf
-            return f"{v:.2f}{' (p < 0.05)' if abs(v) > crit else ''}"
-
         wins = sum(r[1] > 0 for r in runs)
         print(
             f"| {family} | {variant} | {n} | {own_m:.1f} ± {own_se:.1f} "
-            f"| {gap_m:+.1f} ± {gap_se:.1f} | {t(gap_m, gap_se)} | {wins} of {n} "
-            f"| {shuf_m:+.1f} ± {shuf_se:.1f} | {t(shuf_m, shuf_se)} |"
+            f"| {gap_m:+.1f} ± {gap_se:.1f} | {t_text(gap_m, gap_se, crit)} | {wins} of {n} "
+            f"| {shuf_m:+.1f} ± {shuf_se:.1f} | {t_text(shuf_m, shuf_se, crit)} |"
         )
 
 
@@ -151,14 +147,16 @@ def print_paired(by_seed):
     for family, a, b, seeds, (om, ose), (gm, gse) in rows:
         crit = T_CRIT_05[min(len(seeds) - 1, len(T_CRIT_05)) - 1]
 
-        def t(m, se):
-            v = m / se if se > 0 else math.inf
-            return f"{v:.2f}{' (p < 0.05)' if abs(v) > crit else ''}"
-
         print(
-            f"| {family} | {a} - {b} | {len(seeds)} | {om:+.1f} ± {ose:.1f} | {t(om, ose)} "
-            f"| {gm:+.1f} ± {gse:.1f} | {t(gm, gse)} |"
+            f"| {family} | {a} - {b} | {len(seeds)} | {om:+.1f} ± {ose:.1f} | {t_text(om, ose, crit)} "
+            f"| {gm:+.1f} ± {gse:.1f} | {t_text(gm, gse, crit)} |"
         )
+
+
+def t_text(m, se, crit):
+    """Student's t of a mean m with standard error se, marked when beyond the 5 % value crit."""
+    v = m / se if se > 0 else math.inf
+    return f"{v:.2f}{' (p < 0.05)' if abs(v) > crit else ''}"
 
 
 def mean_se(xs):
