@@ -229,6 +229,46 @@ fn evaluate_on_a_given_task_scores_it_as_the_run_scores_its_own() {
 }
 
 #[test]
+fn the_cross_matrix_scores_every_test_task_with_every_test_tasks_z() {
+    let exe = binary("csp-train");
+    let dir = tempfile::tempdir().unwrap();
+    let model = shipped_model();
+    let model = model.to_str().unwrap();
+    let common = ["evaluate", "--run", model, "--cross-matrix", "--runs", "1"];
+    let out = run(
+        &exe,
+        &[&common[..], &["--json", "cross.json"]].concat(),
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("own gain"), "{stdout}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("cross.json")).unwrap())
+            .unwrap();
+    let rows = m["returns"].as_array().unwrap();
+    assert!(rows.len() >= 3, "{} test tasks", rows.len());
+    for row in rows {
+        assert_eq!(row.as_array().unwrap().len(), rows.len(), "a square matrix");
+    }
+    assert_eq!(m["own_gain"].as_array().unwrap().len(), rows.len());
+    // One task set at a time: `all` is two.
+    let out = run(
+        &exe,
+        &[&common[..], &["--tasks", "all"]].concat(),
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("one task set at a time"), "{stderr}");
+    assert!(out.stdout.is_empty());
+}
+
+#[test]
 fn csp_train_errors_are_one_line_and_exit_1() {
     let exe = binary("csp-train");
     let dir = tempfile::tempdir().unwrap();

@@ -6,9 +6,13 @@ own return) over seeds, its standard error, Student's t with seeds - 1 degrees o
 how many seeds have own > far; and the same test of own - shuffled, whose foreign formulas are
 the test tasks' own in another order, so how good each formula is cancels and what is left is
 whether a formula suits its own task better than the others. A seed is one sample: the test tasks within a run share its
-training, so the seed-to-seed spread is the noise the gain must beat. Last, for every two
+training, so the seed-to-seed spread is the noise the gain must beat. Then, for every two
 variants of one family at the same budget (the same `-<N>x` suffix, or none) with two seeds or
 more in common, the paired test: the differences of own return and of own - far, seed by seed.
+Last, where a cross.json (test tasks) or cross-train.json (train tasks) sits beside an
+ablation.json (`csp-train evaluate --cross-matrix [--tasks train]`), the cross matrix's own
+gain: what a task's own formula does on it beyond its task's difficulty and its formula's
+quality, per seed and across seeds.
 
     python3 tools/context_table.py [ROOT...]
 
@@ -117,6 +121,46 @@ def main():
 
 
     print_paired(by_seed)
+    print_cross(found)
+
+
+def print_cross(found):
+    """Per family, variant and task set, the cross matrices' own gain (cross.json for the test
+    tasks, cross-train.json for the train tasks, beside ablation.json: `csp-train evaluate
+    --cross-matrix [--tasks train]`): per seed (mean ± s.e. over its tasks) and across seeds
+    (the seed as the unit, as above), and the best other formula's margin."""
+    by_variant = defaultdict(list)
+    for (family, seed, variant), f in sorted(found.items()):
+        for tasks, name in [("test", "cross.json"), ("train", "cross-train.json")]:
+            c = f.parent / name
+            if c.exists():
+                by_variant[(family, variant, tasks)].append((seed, json.loads(c.read_text())))
+    if not by_variant:
+        return
+    print()
+    print(
+        "| family | z from | tasks | seeds | runs per cell | own gain per seed "
+        "| own gain across seeds | t | best other - own |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (family, variant, tasks), runs in sorted(by_variant.items()):
+        n = len(runs)
+        gains = [c["own_gain_mean"]["mean"] for _, c in runs]
+        best = [sum(c["best_other_minus_own"]) / len(c["best_other_minus_own"]) for _, c in runs]
+        per_seed = ", ".join(
+            f"{c['own_gain_mean']['mean']:+.1f} ± {c['own_gain_mean']['se']:.1f}" for _, c in runs
+        )
+        cells = sorted({c["runs"] for _, c in runs})
+        if n >= 2:
+            m, se = mean_se(gains)
+            crit = T_CRIT_05[min(n - 1, len(T_CRIT_05)) - 1]
+            across, t = f"{m:+.1f} ± {se:.1f}", t_text(m, se, crit)
+        else:
+            across, t = "-", "-"
+        print(
+            f"| {family} | {variant} | {tasks} ({len(runs[0][1]['returns'])}) | {n} "
+            f"| {', '.join(map(str, cells))} | {per_seed} | {across} | {t} | {sum(best) / n:+.1f} |"
+        )
 
 
 def budget(variant):

@@ -26,8 +26,9 @@ pub enum Setting {
     /// Sized to train in minutes on a 2-core CPU.
     Cpu,
     /// The CPU setting with five times the gradient steps per iteration and the KL weight of
-    /// PEARL's code (0.1): the budget at which the context chooses the formula on lunar lander
-    /// and Half-Cheetah-vel (half an hour to an hour a run on one core).
+    /// PEARL's code (0.1): the budget at which the context chooses the formula on
+    /// Half-Cheetah-vel and lunar lander lands, its context not measurably helping there (half
+    /// an hour to an hour a run on one core).
     CpuLong,
     /// The paper's numbers; needs a GPU-days budget.
     Paper,

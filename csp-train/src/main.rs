@@ -200,7 +200,7 @@ struct EvaluateArgs {
     /// Instead of the run's tasks, this one (its parameters as JSON, e.g. '{"gravity": -5.0}'):
     /// how a policy does away from the tasks it was trained or tested on, such as a
     /// single-task policy on another task.
-    #[arg(long, conflicts_with_all = ["tasks", "context_ablation"])]
+    #[arg(long, conflicts_with_all = ["tasks", "context_ablation", "cross_matrix"])]
     task: Option<String>,
     /// Evaluation runs per task (default: the run's eval_runs).
     #[arg(long)]
@@ -223,6 +223,13 @@ struct EvaluateArgs {
     /// With --context-ablation: also draw its returns per test task into this PNG file.
     #[arg(long, requires = "context_ablation")]
     plot: Option<PathBuf>,
+    /// Instead of the plain evaluation: score every task of --tasks (test or train) with every
+    /// one's z (the runs per cell, tasks x tasks cells), and report how much better each task's own
+    /// formula does on it than the task's difficulty and the formula's quality predict (the
+    /// diagonal of the additive two-way fit), and how much better the best other formula
+    /// does. `--json` writes the matrix.
+    #[arg(long, conflicts_with = "context_ablation")]
+    cross_matrix: bool,
     #[arg(long, default_value = "cpu")]
     device: String,
 }
@@ -333,6 +340,28 @@ fn run(t: &mut Trainer, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+/// Prints a study's report (the context ablation, the cross matrix) under the checkpoint it
+/// read, and writes the study as JSON to `json` if given.
+fn print_study(
+    p: &TrainedPolicy,
+    tasks: &str,
+    report: &str,
+    json: Option<&Path>,
+    study: &impl serde::Serialize,
+) -> Result<()> {
+    println!(
+        "{} (iteration {}), {tasks}",
+        p.source.display(),
+        p.iteration
+    );
+    print!("{report}");
+    if let Some(path) = json {
+        let text = serde_json::to_string_pretty(study)?;
+        csp_train::support::fsutil::write_atomic(path, text.as_bytes())?;
+    }
+    Ok(())
+}
+
 fn evaluate(a: EvaluateArgs) -> Result<()> {
     let dev = device(&a.device)?;
     let p = TrainedPolicy::load(&a.run, &dev)?;
@@ -356,6 +385,21 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
         other => bail!("--tasks: expected test, train or all, got `{other}`"),
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
+    if a.cross_matrix {
+        let [(name, tasks)] = sets[..] else {
+            bail!("--cross-matrix: one task set at a time (--tasks test or train)");
+        };
+        let m = csp_train::inference::cross::cross_matrix(
+            &p.model,
+            family.as_ref(),
+            tasks,
+            runs,
+            p.config.eval_prior_trajectories,
+            &mut rng,
+        )?;
+        let tasks = format!("{} {name} tasks", tasks.len());
+        return print_study(&p, &tasks, &m.report(), a.json.as_deref(), &m);
+    }
     if a.context_ablation {
         let r = csp_train::inference::ablation::context_ablation(
             &p.model,
@@ -365,24 +409,12 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
             p.config.eval_prior_trajectories,
             &mut rng,
         )?;
-        println!(
-            "{} (iteration {}), {} test tasks",
-            p.source.display(),
-            p.iteration,
-            p.tasks.test.len()
-        );
-        print!("{}", r.report());
         if let Some(path) = &a.plot {
             let title = format!("{}: context ablation", p.config.env);
             csp_train::run::plots::ablation_chart(path, &title, &r)?;
         }
-        if let Some(path) = a.json {
-            csp_train::support::fsutil::write_atomic(
-                &path,
-                serde_json::to_string_pretty(&r)?.as_bytes(),
-            )?;
-        }
-        return Ok(());
+        let tasks = format!("{} test tasks", p.tasks.test.len());
+        return print_study(&p, &tasks, &r.report(), a.json.as_deref(), &r);
     }
     let mut json = serde_json::Map::new();
     json.insert("checkpoint".into(), p.source.display().to_string().into());

@@ -7,6 +7,7 @@ use csp_train::config::{
     ConfigOverrides, ContextSource, PolicyKind, Setting, TrainConfig, family_defaults, resolve,
 };
 use csp_train::inference::ablation::context_ablation;
+use csp_train::inference::cross::{CrossMatrix, cross_matrix};
 use csp_train::run::trainer::Trainer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -121,6 +122,14 @@ fn ablate(t: &Trainer) -> csp_train::inference::ablation::ContextAblation {
     context_ablation(&t.learner.policy, &family, t.tasks(), 2, 2, &mut rng).unwrap()
 }
 
+fn cross(t: &Trainer, inert: bool) -> CrossMatrix {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let family = SignFamily { inert };
+    let m = cross_matrix(&t.learner.policy, &family, &t.tasks().test, 2, 2, &mut rng).unwrap();
+    eprintln!("{}", m.report());
+    m
+}
+
 #[test]
 fn own_context_beats_the_far_tasks_context_when_the_best_actions_differ_in_sign() {
     let (_dir, t) = train(sign_config(), SignFamily { inert: false });
@@ -140,6 +149,18 @@ fn own_context_beats_the_far_tasks_context_when_the_best_actions_differ_in_sign(
         "{:?}",
         r.own_minus_shuffled
     );
+    // The cross matrix: test tasks alternate in sign, so half of each row's formulas push the
+    // wrong way. Beyond the task's and the formula's own effects, the diagonal keeps
+    // 10 * 4 / 3 = 13.3 for a perfect policy, and the other same-sign task's formula does no
+    // better than the task's own.
+    let m = cross(&t, false);
+    assert!(m.own_gain_mean.mean > 8.0, "{:?}", m.own_gain_mean);
+    for (k, d) in m.best_other_minus_own.iter().enumerate() {
+        assert!(
+            *d < 3.0,
+            "task {k}: another test task's z is {d} better than its own"
+        );
+    }
     // z tells the two kinds of task apart, in training too.
     assert!(r.probe_r2.unwrap() > 0.8, "probe {:?}", r.probe_r2);
     let last = t.metrics().rows.last().unwrap();
@@ -160,6 +181,10 @@ fn a_collapsed_encoder_reads_as_a_probe_r2_near_zero() {
         eprintln!("probe R^2 {r2:.3}, between/within {ratio:.3}");
         assert!(r2 < 0.2, "probe R^2 of a collapsed encoder: {r2}");
     }
+    // Every formula does the same on every task (the tasks differ in nothing the reward
+    // sees), so the cross matrix's diagonal keeps nothing beyond its rows and columns.
+    let m = cross(&t, true);
+    assert!(m.own_gain_mean.mean.abs() < 2.0, "{:?}", m.own_gain_mean);
 }
 
 #[test]

@@ -50,6 +50,11 @@ pub struct Gap {
 impl Gap {
     fn of(a: &[f64], b: &[f64]) -> Gap {
         let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        Gap::over(&d)
+    }
+
+    /// Mean and standard error of `d`, one value per task.
+    pub fn over(d: &[f64]) -> Gap {
         let n = d.len() as f64;
         let mean = d.iter().sum::<f64>() / n;
         let var = d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);

@@ -113,27 +113,37 @@ impl BiasAdd {
     }
 
     /// The gradient through the ReLU, `grad * [h + b >= 0]`, as candle's relu backward takes
-    /// it (it passes the gradient at exactly 0).
-    fn relu_grad<T: WithDType + num_traits::Float>(&self, h: &[T], b: &[T], grad: &[T]) -> Vec<T> {
+    /// it (it passes the gradient at exactly 0), and the bias gradient: its rows summed per
+    /// member, in the same pass, from zero and row after row as [`Self::bias_grad`] sums them.
+    fn relu_grads<T: WithDType + num_traits::Float>(
+        &self,
+        [h, b, grad]: [&[T]; 3],
+    ) -> (Vec<T>, Vec<T>) {
         let block = h.len() / self.members;
         let mut d = Vec::with_capacity(h.len());
-        for ((rows, g), b) in h
+        let mut db = vec![T::zero(); self.members * self.out];
+        for (((rows, g), b), acc) in h
             .chunks_exact(block)
             .zip(grad.chunks_exact(block))
             .zip(b.chunks_exact(self.out))
+            .zip(db.chunks_exact_mut(self.out))
         {
             for (row, g) in rows.chunks_exact(self.out).zip(g.chunks_exact(self.out)) {
-                d.extend(row.iter().zip(g).zip(b).map(|((&v, &g), &c)| {
-                    let on = if v + c >= T::zero() {
-                        T::one()
-                    } else {
-                        T::zero()
-                    };
-                    g * on
-                }));
+                d.extend(row.iter().zip(g).zip(b).zip(acc.iter_mut()).map(
+                    |(((&v, &g), &c), acc)| {
+                        let on = if v + c >= T::zero() {
+                            T::one()
+                        } else {
+                            T::zero()
+                        };
+                        let dv = g * on;
+                        *acc += dv;
+                        dv
+                    },
+                ));
             }
         }
-        d
+        (d, db)
     }
 
     /// The bias gradient: each member's rows of `grad` summed from zero, row after row.
@@ -157,37 +167,14 @@ impl BiasAdd {
         b: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Tensor, Tensor)> {
-        let dh = if self.relu {
-            let (hs, hl) = h.storage_and_layout();
-            let (bs, bl) = b.storage_and_layout();
-            let (gs, gl) = grad.storage_and_layout();
-            let d = match (&*hs, &*bs, &*gs) {
-                (
-                    candle_core::Storage::Cpu(hc),
-                    candle_core::Storage::Cpu(bc),
-                    candle_core::Storage::Cpu(gc),
-                ) => self.relu_grad(
-                    cpu_slice::<T>(hc, hl)?,
-                    cpu_slice::<T>(bc, bl)?,
-                    cpu_slice::<T>(gc, gl)?,
-                ),
-                _ => bail!("bias add: CPU tensors only"),
-            };
-            Tensor::from_vec(d, h.shape(), h.device())?
+        let (dh, db) = if self.relu {
+            let (dh, db) = with_cpu_slices("bias add", [h, b, grad], |s| self.relu_grads::<T>(s))?;
+            (Tensor::from_vec(dh, h.shape(), h.device())?, db)
         } else {
-            grad.clone()
+            let db = with_cpu_slices("bias add", [grad], |[g]| self.bias_grad::<T>(g))?;
+            (grad.clone(), db)
         };
-        let db = {
-            let (storage, layout) = dh.storage_and_layout();
-            match &*storage {
-                candle_core::Storage::Cpu(s) => {
-                    let db = self.bias_grad(cpu_slice::<T>(s, layout)?);
-                    Tensor::from_vec(db, b.shape(), b.device())?
-                }
-                _ => bail!("bias add: the gradient is not a CPU tensor"),
-            }
-        };
-        Ok((dh, db))
+        Ok((dh, Tensor::from_vec(db, b.shape(), b.device())?))
     }
 }
 
@@ -255,6 +242,25 @@ pub(crate) fn cpu_slice<'a, T: WithDType>(
     layout: &Layout,
 ) -> candle_core::Result<&'a [T]> {
     slice(s.as_slice::<T>()?, layout)
+}
+
+/// `f` on the elements of `N` contiguous CPU tensors of one type `T`, borrowed from their
+/// storages (no copies): how this crate's backward passes read their inputs. `name` is the
+/// operation's, for the error when a tensor is not on the CPU.
+pub(crate) fn with_cpu_slices<T: WithDType, R, const N: usize>(
+    name: &str,
+    tensors: [&Tensor; N],
+    f: impl FnOnce([&[T]; N]) -> R,
+) -> candle_core::Result<R> {
+    let storages = tensors.map(|t| t.storage_and_layout());
+    let mut slices: [&[T]; N] = [&[]; N];
+    for (slot, (storage, layout)) in slices.iter_mut().zip(&storages) {
+        *slot = match &**storage {
+            candle_core::Storage::Cpu(s) => cpu_slice::<T>(s, layout)?,
+            _ => bail!("{name}: CPU tensors only"),
+        };
+    }
+    Ok(f(slices))
 }
 
 /// A `CustomOp3`'s CPU forward pass on three inputs of one float type: `f32_op` or `f64_op`

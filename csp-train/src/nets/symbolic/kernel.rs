@@ -6,9 +6,12 @@
 //! argument, the penalties, a `cat`), and candle's autograd adds about three times as many in
 //! the backward pass, each allocating its output and each batched product looping over
 //! hundreds of tiny matrices. On the CPU setting's sizes that overhead, not arithmetic, is
-//! what the network costs (on Half-Cheetah-vel, about a third of a gradient step). Here one [`CustomOp3`] evaluates every group's network in one
-//! pass over its own small working set (the inputs, each layer's pre-activations and outputs,
-//! `B` states wide), and its backward pass recomputes that working set and walks it back:
+//! what the network costs (on Half-Cheetah-vel, about a third of a gradient step). Here one
+//! [`CustomOp3`] evaluates every group's network in one pass over its own small working set
+//! (the inputs, each layer's pre-activations and outputs, `B` states wide), keeps the working
+//! sets when a gradient will be asked for, and its backward pass walks them back (recomputing
+//! a working set only where none was kept; the operators' values, the sines and logarithms
+//! among them, are then not evaluated twice):
 //!
 //! ```text
 //! forward : h_l = W_l x_l + b_l ; x_{l+1} = [x_l, ops(h_l)] ; f = w_out . x_L + b_out
@@ -28,7 +31,7 @@
 //! (mask sample, task, action dimension) on the `T` tasks' states without copying each task's
 //! states `S x A` times.
 
-use crate::nets::fused::float_map3;
+use crate::nets::fused::{float_map3, with_cpu_slices};
 use anyhow::Result;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use csp_runtime::ops::{
@@ -36,7 +39,7 @@ use csp_runtime::ops::{
 };
 use csp_runtime::{Op, SymbolicArch};
 use rayon::prelude::*;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// One layer of the network in the runtime's flat layout.
 #[derive(Clone, Debug)]
@@ -110,6 +113,8 @@ pub fn forward(
         plan: plan.clone(),
         inner,
         with_penalty,
+        keep: weights.track_op() || biases.track_op(),
+        kept: Mutex::new(None),
     };
     Ok(weights
         .contiguous()?
@@ -121,6 +126,14 @@ struct SymbolicOp {
     plan: Arc<Plan>,
     inner: usize,
     with_penalty: bool,
+    /// Whether the forward pass keeps every group's working set for the backward pass: when
+    /// a gradient can flow to the weights or biases (the actor loss), not for the targets'
+    /// actions, which are never differentiated.
+    keep: bool,
+    /// The kept working sets, `[G, (final_width + total_slots) * B]` (each group's `x` rows,
+    /// then its `h` rows): the backward pass reads them instead of evaluating every operator
+    /// again, and takes them (a second backward pass recomputes).
+    kept: Mutex<Option<CpuStorage>>,
 }
 
 /// Sizes of one call, checked against the plan.
@@ -216,23 +229,36 @@ impl CustomOp3 for SymbolicOp {
     }
 }
 
-/// One group's working set: every layer's inputs and outputs (`x`, rows of `B`) and
-/// pre-activations (`h`), plus the backward pass's gradients of both.
+/// The length of one group's working set: every layer's inputs and outputs (`x`, rows of `B`)
+/// and pre-activations (`h`), in one buffer, `x`'s rows first.
+fn working_set_len(p: &Plan, batch: usize) -> usize {
+    (p.final_width + p.total_slots) * batch
+}
+
+/// A group's working set, split into its `x` and `h` rows.
+fn split_working_set<'a, T>(p: &Plan, batch: usize, ws: &'a mut [T]) -> (&'a mut [T], &'a mut [T]) {
+    ws.split_at_mut(p.final_width * batch)
+}
+
+/// The backward pass's per-thread buffers: a working set (recomputed when none was kept) and
+/// the gradients of its rows.
 struct Scratch<T> {
-    x: Vec<T>,
-    h: Vec<T>,
+    ws: Vec<T>,
     dx: Vec<T>,
     dh: Vec<T>,
 }
 
 impl<T: Real> Scratch<T> {
-    fn new(p: &Plan, batch: usize, backward: bool) -> Self {
-        let b = if backward { batch } else { 0 };
+    fn new(p: &Plan, batch: usize, recompute: bool) -> Self {
+        let ws = if recompute {
+            working_set_len(p, batch)
+        } else {
+            0
+        };
         Self {
-            x: vec![T::ZERO; p.final_width * batch],
-            h: vec![T::ZERO; p.total_slots * batch],
-            dx: vec![T::ZERO; p.final_width * b],
-            dh: vec![T::ZERO; p.total_slots * b],
+            ws: vec![T::ZERO; ws],
+            dx: vec![T::ZERO; p.final_width * batch],
+            dh: vec![T::ZERO; p.total_slots * batch],
         }
     }
 }
@@ -242,15 +268,27 @@ impl SymbolicOp {
         let p = &*self.plan;
         let (nw, nb, batch) = (p.n_weights, p.n_biases, d.batch);
         let set = p.n_inputs * batch;
+        let len = working_set_len(p, batch);
         let mut out = vec![T::ZERO; d.groups * (batch + 1)];
-        out.par_chunks_mut(batch + 1).enumerate().for_each_init(
-            || Scratch::new(p, batch, false),
-            |s, (g, row)| {
-                let k = self.input_of(g, d);
-                let group = (&w[g * nw..][..nw], &b[g * nb..][..nb], &x[k * set..][..set]);
-                row[batch] = dispatch::forward(p, group, batch, self.with_penalty, s, row);
-            },
-        );
+        let run = |g: usize, ws: &mut [T], row: &mut [T]| {
+            let k = self.input_of(g, d);
+            let group = (&w[g * nw..][..nw], &b[g * nb..][..nb], &x[k * set..][..set]);
+            let ws = split_working_set(p, batch, ws);
+            row[batch] = dispatch::forward(p, group, batch, self.with_penalty, ws, row);
+        };
+        if self.keep {
+            let mut sets = vec![T::ZERO; d.groups * len];
+            out.par_chunks_mut(batch + 1)
+                .zip(sets.par_chunks_mut(len))
+                .enumerate()
+                .for_each(|(g, (row, ws))| run(g, ws, row));
+            *self.kept.lock().unwrap_or_else(PoisonError::into_inner) =
+                Some(T::to_cpu_storage_owned(sets));
+        } else {
+            out.par_chunks_mut(batch + 1)
+                .enumerate()
+                .for_each_init(|| vec![T::ZERO; len], |ws, (g, row)| run(g, ws, row));
+        }
         out
     }
 
@@ -262,31 +300,59 @@ impl SymbolicOp {
         grad: &Tensor,
         d: Dims,
     ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
+        let grad = grad.contiguous()?;
+        let tensors = [weights, biases, x, &grad];
+        with_cpu_slices("fused symbolic network", tensors, |[w, b, xv, gv]| {
+            self.backward_slices(w, b, xv, gv, d)
+        })?
+    }
+
+    /// [`Self::backward_all`] on the inputs' elements.
+    fn backward_slices<T: Real + WithDType>(
+        &self,
+        w: &[T],
+        b: &[T],
+        xv: &[T],
+        gv: &[T],
+        d: Dims,
+    ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
         let p = &*self.plan;
         let (nw, nb, batch) = (p.n_weights, p.n_biases, d.batch);
-        let w = weights.flatten_all()?.to_vec1::<T>()?;
-        let b = biases.flatten_all()?.to_vec1::<T>()?;
-        let xv = x.flatten_all()?.to_vec1::<T>()?;
-        let gv = grad.flatten_all()?.to_vec1::<T>()?;
+        let kept = self
+            .kept
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        let kept = kept.as_ref().map(|s| s.as_slice::<T>()).transpose()?;
         let set = p.n_inputs * batch;
+        let len = working_set_len(p, batch);
         let mut dw = vec![T::ZERO; d.groups * nw];
         let mut db = vec![T::ZERO; d.groups * nb];
+        let kept = kept.filter(|sets| sets.len() == d.groups * len);
         dw.par_chunks_mut(nw)
             .zip(db.par_chunks_mut(nb))
             .enumerate()
             .for_each_init(
-                || Scratch::new(p, batch, true),
-                |s, (g, (dwg, dbg))| {
+                || Scratch::new(p, batch, kept.is_none()),
+                |s, (g, grads)| {
                     let k = self.input_of(g, d);
-                    let wg = &w[g * nw..][..nw];
                     let gg = &gv[g * (batch + 1)..][..batch + 1];
-                    let group = (wg, &b[g * nb..][..nb], &xv[k * set..][..set]);
+                    let group = (
+                        &w[g * nw..][..nw],
+                        &b[g * nb..][..nb],
+                        &xv[k * set..][..set],
+                    );
                     let dpen = if self.with_penalty {
                         gg[batch]
                     } else {
                         T::ZERO
                     };
-                    dispatch::backward(p, group, &gg[..batch], dpen, batch, s, (dwg, dbg));
+                    let ws = match kept {
+                        Some(sets) => WorkingSet::Kept(&sets[g * len..][..len]),
+                        None => WorkingSet::Recompute(&mut s.ws),
+                    };
+                    let dws = (&mut s.dx[..], &mut s.dh[..]);
+                    dispatch::backward(p, group, (&gg[..batch], dpen), batch, ws, dws, grads);
                 },
             );
         Ok((dw, db))
@@ -346,8 +412,8 @@ fn inside<T: Real>(v: T, lo: T, hi: T) -> T {
     if v >= lo && v <= hi { T::ONE } else { T::ZERO }
 }
 
-/// Fills `s.x` (inputs, then every operator output) and `s.h` for one group; returns the
-/// group's penalty sum when asked (else zero).
+/// Fills one group's working set, `x` (inputs, then every operator output) and `h`; returns
+/// the group's penalty sum when asked (else zero).
 #[inline(always)]
 fn forward_group<T: Real>(
     p: &Plan,
@@ -356,13 +422,13 @@ fn forward_group<T: Real>(
     x0: &[T],
     batch: usize,
     with_penalty: bool,
-    s: &mut Scratch<T>,
+    (x, h_all): (&mut [T], &mut [T]),
 ) -> T {
-    s.x[..x0.len()].copy_from_slice(x0);
+    x[..x0.len()].copy_from_slice(x0);
     let mut penalty = T::ZERO;
     for l in &p.layers {
-        let (xs, outs) = s.x.split_at_mut(l.in_width * batch);
-        let h = &mut s.h[l.h_offset * batch..][..l.slots * batch];
+        let (xs, outs) = x.split_at_mut(l.in_width * batch);
+        let h = &mut h_all[l.h_offset * batch..][..l.slots * batch];
         for (r, hr) in h.chunks_exact_mut(batch).enumerate() {
             let wr = &w[l.weight_offset + r * l.in_width..][..l.in_width];
             combine(hr, b[l.bias_offset + r], wr, xs, batch);
@@ -536,7 +602,8 @@ fn combine_transposed<T: Real>(
 }
 
 /// The gradients of one group's weights and biases from `df` (the outputs' gradient) and
-/// `dpen` (the penalty sum's), after [`forward_group`] filled `s`.
+/// `dpen` (the penalty sum's), from the working set `(x, h)` that [`forward_group`] filled;
+/// `(dx, dh)` are the buffers for the gradients of its rows.
 #[expect(clippy::too_many_arguments, reason = "one group's backward pass")]
 #[inline(always)]
 fn backward_group<T: Real>(
@@ -545,23 +612,23 @@ fn backward_group<T: Real>(
     df: &[T],
     dpen: T,
     batch: usize,
-    s: &mut Scratch<T>,
-    dw: &mut [T],
-    db: &mut [T],
+    (x, h_all): (&[T], &[T]),
+    (dx, dh_all): (&mut [T], &mut [T]),
+    (dw, db): (&mut [T], &mut [T]),
 ) {
     for c in 0..p.final_width {
-        let xc = &s.x[c * batch..][..batch];
+        let xc = &x[c * batch..][..batch];
         dw[p.output_offset + c] = dot(df, xc);
         let wv = w[p.output_offset + c];
-        for (d, &g) in s.dx[c * batch..][..batch].iter_mut().zip(df) {
+        for (d, &g) in dx[c * batch..][..batch].iter_mut().zip(df) {
             *d = wv * g;
         }
     }
     db[p.n_biases - 1] = sum(df);
     for l in p.layers.iter().rev() {
-        let h = &s.h[l.h_offset * batch..][..l.slots * batch];
-        let dh = &mut s.dh[..l.slots * batch];
-        let (dxs, douts) = s.dx.split_at_mut(l.in_width * batch);
+        let h = &h_all[l.h_offset * batch..][..l.slots * batch];
+        let dh = &mut dh_all[..l.slots * batch];
+        let (dxs, douts) = dx.split_at_mut(l.in_width * batch);
         let mut slot = 0;
         for (k, &op) in l.ops.iter().enumerate() {
             let dout = &douts[k * batch..][..batch];
@@ -576,7 +643,7 @@ fn backward_group<T: Real>(
             );
             slot += n;
         }
-        let xs = &s.x[..l.in_width * batch];
+        let xs = &x[..l.in_width * batch];
         for (r, dhr) in dh.chunks_exact(batch).enumerate() {
             db[l.bias_offset + r] = sum(dhr);
             let base = l.weight_offset + r * l.in_width;
@@ -657,13 +724,22 @@ fn op_grad<T: Real>(op: Op, h: &[T], dout: &[T], dpen: T, dh: &mut [T], batch: u
     }
 }
 
+/// Where the backward pass finds a group's working set.
+enum WorkingSet<'a, T> {
+    /// Kept by the forward pass.
+    Kept(&'a [T]),
+    /// Not kept: computed again into this buffer.
+    Recompute(&'a mut [T]),
+}
+
 /// One group's forward pass (with its outputs into `row`) and backward pass, compiled twice:
 /// for the baseline x86-64 the crate is built for, and with AVX2 (eight `f32` lanes instead of
 /// four), taken when the CPU has it. Both compute the same operations in the same order.
 mod dispatch {
-    use super::{Plan, Real, Scratch, backward_group, forward_group, output};
+    use super::{Plan, Real, WorkingSet, backward_group, forward_group, output};
 
     type Group<'a, T> = (&'a [T], &'a [T], &'a [T]);
+    type Rows<'a, T> = (&'a mut [T], &'a mut [T]);
 
     #[inline(always)]
     fn forward_generic<T: Real>(
@@ -671,11 +747,11 @@ mod dispatch {
         (w, b, x0): Group<'_, T>,
         batch: usize,
         with_penalty: bool,
-        s: &mut Scratch<T>,
+        (x, h): Rows<'_, T>,
         row: &mut [T],
     ) -> T {
-        let pen = forward_group(p, w, b, x0, batch, with_penalty, s);
-        output(p, w, b[p.n_biases - 1], &s.x, batch, row);
+        let pen = forward_group(p, w, b, x0, batch, with_penalty, (&mut *x, h));
+        output(p, w, b[p.n_biases - 1], x, batch, row);
         pen
     }
 
@@ -683,14 +759,22 @@ mod dispatch {
     fn backward_generic<T: Real>(
         p: &Plan,
         (w, b, x0): Group<'_, T>,
-        df: &[T],
-        dpen: T,
+        (df, dpen): (&[T], T),
         batch: usize,
-        s: &mut Scratch<T>,
-        (dw, db): (&mut [T], &mut [T]),
+        ws: WorkingSet<'_, T>,
+        d_rows: Rows<'_, T>,
+        grads: Rows<'_, T>,
     ) {
-        forward_group(p, w, b, x0, batch, false, s);
-        backward_group(p, w, df, dpen, batch, s, dw, db);
+        let ws: &[T] = match ws {
+            WorkingSet::Kept(ws) => ws,
+            WorkingSet::Recompute(ws) => {
+                let (x, h) = super::split_working_set(p, batch, ws);
+                forward_group(p, w, b, x0, batch, false, (x, h));
+                ws
+            }
+        };
+        let (x, h) = ws.split_at(p.final_width * batch);
+        backward_group(p, w, df, dpen, batch, (x, h), d_rows, grads);
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -700,10 +784,10 @@ mod dispatch {
         group: Group<'_, T>,
         batch: usize,
         with_penalty: bool,
-        s: &mut Scratch<T>,
+        ws: Rows<'_, T>,
         row: &mut [T],
     ) -> T {
-        forward_generic(p, group, batch, with_penalty, s, row)
+        forward_generic(p, group, batch, with_penalty, ws, row)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -711,13 +795,13 @@ mod dispatch {
     fn backward_avx2<T: Real>(
         p: &Plan,
         group: Group<'_, T>,
-        df: &[T],
-        dpen: T,
+        df: (&[T], T),
         batch: usize,
-        s: &mut Scratch<T>,
-        grads: (&mut [T], &mut [T]),
+        ws: WorkingSet<'_, T>,
+        d_rows: Rows<'_, T>,
+        grads: Rows<'_, T>,
     ) {
-        backward_generic(p, group, df, dpen, batch, s, grads)
+        backward_generic(p, group, df, batch, ws, d_rows, grads)
     }
 
     pub(super) fn forward<T: Real>(
@@ -725,32 +809,34 @@ mod dispatch {
         group: Group<'_, T>,
         batch: usize,
         with_penalty: bool,
-        s: &mut Scratch<T>,
+        ws: Rows<'_, T>,
         row: &mut [T],
     ) -> T {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked on the line above).
-            return unsafe { forward_avx2(p, group, batch, with_penalty, s, row) };
+            return unsafe { forward_avx2(p, group, batch, with_penalty, ws, row) };
         }
-        forward_generic(p, group, batch, with_penalty, s, row)
+        forward_generic(p, group, batch, with_penalty, ws, row)
     }
 
+    /// `df`: the outputs' gradient and the penalty sum's; `d_rows`: buffers for the gradients
+    /// of the working set's `x` and `h` rows; `grads`: the group's weight and bias gradients.
     pub(super) fn backward<T: Real>(
         p: &Plan,
         group: Group<'_, T>,
-        df: &[T],
-        dpen: T,
+        df: (&[T], T),
         batch: usize,
-        s: &mut Scratch<T>,
-        grads: (&mut [T], &mut [T]),
+        ws: WorkingSet<'_, T>,
+        d_rows: Rows<'_, T>,
+        grads: Rows<'_, T>,
     ) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked on the line above).
-            return unsafe { backward_avx2(p, group, df, dpen, batch, s, grads) };
+            return unsafe { backward_avx2(p, group, df, batch, ws, d_rows, grads) };
         }
-        backward_generic(p, group, df, dpen, batch, s, grads)
+        backward_generic(p, group, df, batch, ws, d_rows, grads)
     }
 }
 
@@ -787,6 +873,16 @@ mod tests {
             .map(|_| rng.random_range(-3.0..3.0))
             .collect();
         [w, b, x]
+    }
+
+    /// A tensor's elements as `f64`, in order.
+    fn flat(t: &Tensor) -> Vec<f64> {
+        t.flatten_all()
+            .unwrap()
+            .to_dtype(DType::F64)
+            .unwrap()
+            .to_vec1::<f64>()
+            .unwrap()
     }
 
     /// Outputs, penalty and the gradients of `sum(f * r) + 0.7 * penalty` for a random `r`,
@@ -832,14 +928,6 @@ mod tests {
         let pen = out.penalty_sum.unwrap();
         let loss = ((&out.f * &r).unwrap().sum_all().unwrap() + (&pen * 0.7).unwrap()).unwrap();
         let grads = loss.backward().unwrap();
-        let flat = |t: &Tensor| {
-            t.flatten_all()
-                .unwrap()
-                .to_dtype(DType::F64)
-                .unwrap()
-                .to_vec1::<f64>()
-                .unwrap()
-        };
         (
             flat(&out.f),
             pen.to_dtype(DType::F64)
@@ -913,6 +1001,50 @@ mod tests {
     #[test]
     fn architecture_b_equals_the_autograd_path_in_f64_and_f32() {
         fused_matches_autograd_in_every_regime(|| SymbolicArch::architecture_b(5));
+    }
+
+    /// The backward pass reads the working set the forward pass kept and takes it, so a
+    /// second backward pass over the same graph recomputes it: both must give the same bits,
+    /// in both architectures and both dtypes, penalties included.
+    #[test]
+    fn the_kept_working_set_gives_the_recomputed_ones_bits() {
+        for (arch, dtype) in [
+            (SymbolicArch::architecture_a(4), DType::F64),
+            (SymbolicArch::architecture_b(5), DType::F32),
+        ] {
+            let (sets, inner, batch) = (3, 2, 37);
+            let g = 2 * sets * inner;
+            let data = case(&arch, (g, sets, batch), 4.0, 6);
+            let dev = Device::Cpu;
+            let tensor = |v: &[f64], shape: (usize, usize)| {
+                Tensor::from_vec(v.to_vec(), shape, &dev)
+                    .unwrap()
+                    .to_dtype(dtype)
+                    .unwrap()
+            };
+            let wv = Var::from_tensor(&tensor(&data[0], (g, arch.n_weights()))).unwrap();
+            let bv = Var::from_tensor(&tensor(&data[1], (g, arch.n_biases()))).unwrap();
+            let x = tensor(&data[2], (sets, arch.n_inputs() * batch))
+                .reshape((sets, arch.n_inputs(), batch))
+                .unwrap();
+            let net = SymbolicNet::new(&arch);
+            let out = net
+                .forward_grouped(wv.as_tensor(), bv.as_tensor(), &x, inner, true)
+                .unwrap();
+            let loss = ((out.f.sqr().unwrap().sum_all().unwrap())
+                + (out.penalty_sum.unwrap() * 0.3).unwrap())
+            .unwrap();
+            let bits = |t: &Tensor| flat(t).iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let (kept, recomputed) = (loss.backward().unwrap(), loss.backward().unwrap());
+            for v in [&wv, &bv] {
+                let (a, b) = (kept.get(v).unwrap(), recomputed.get(v).unwrap());
+                assert_eq!(bits(a), bits(b), "{dtype:?}: kept and recomputed differ");
+                assert!(
+                    bits(a).iter().any(|&b| b != 0),
+                    "the gradient must not vanish"
+                );
+            }
+        }
     }
 
     /// The weight gradient against central differences of the runtime's own evaluation, so

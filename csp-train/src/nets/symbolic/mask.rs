@@ -17,7 +17,7 @@
 //! the operator path to the bit (tested below). Off the CPU, and for other dtypes or layouts,
 //! [`relaxed_masked_weights`] falls back to the operators.
 
-use crate::nets::fused::{cpu_slice, float_map3};
+use crate::nets::fused::{float_map3, with_cpu_slices};
 use anyhow::Result;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use num_traits::Float;
@@ -169,18 +169,9 @@ impl RelaxedMask {
         &self,
         [lg, w, e, g]: [&Tensor; 4],
     ) -> candle_core::Result<(Tensor, Tensor)> {
-        use candle_core::Storage::Cpu;
-        let ((s_lg, l_lg), (s_w, l_w)) = (lg.storage_and_layout(), w.storage_and_layout());
-        let ((s_e, l_e), (s_g, l_g)) = (e.storage_and_layout(), g.storage_and_layout());
-        let (dl, dw) = match (&*s_lg, &*s_w, &*s_e, &*s_g) {
-            (Cpu(a), Cpu(b), Cpu(c), Cpu(d)) => self.backward::<T>(
-                cpu_slice(a, l_lg)?,
-                cpu_slice(b, l_w)?,
-                cpu_slice(c, l_e)?,
-                cpu_slice(d, l_g)?,
-            ),
-            _ => candle_core::bail!("relaxed mask: CPU tensors only"),
-        };
+        let (dl, dw) = with_cpu_slices("relaxed mask", [lg, w, e, g], |[a, b, c, d]| {
+            self.backward::<T>(a, b, c, d)
+        })?;
         Ok((
             Tensor::from_vec(dl, lg.shape(), lg.device())?,
             Tensor::from_vec(dw, w.shape(), w.device())?,
