@@ -37,6 +37,16 @@ fn shipped_model() -> PathBuf {
     root().join("examples/models/cartpole")
 }
 
+/// The stdout of a command that must have succeeded (its stderr in the failure message).
+fn stdout_of_success(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 fn shipped_context() -> serde_json::Value {
     let path = root().join("examples/policies/cartpole/test-task-00.ctx.json");
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
@@ -203,24 +213,14 @@ fn evaluate_on_a_given_task_scores_it_as_the_run_scores_its_own() {
         &[&common[..], &["--tasks", "test"]].concat(),
         dir.path(),
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = stdout_of_success(&out);
     let first = stdout
         .lines()
         .find_map(|l| l.trim().strip_prefix("test task  0 "))
         .expect("a line for test task 0");
     let (task, ret) = first.rsplit_once(": ").unwrap();
     let out = run(&exe, &[&common[..], &["--task", task]].concat(), dir.path());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = stdout_of_success(&out);
     let want = format!("given task  0 {task}: {ret}");
     assert!(
         stdout.lines().any(|l| l.trim() == want),
@@ -240,12 +240,7 @@ fn the_cross_matrix_scores_every_test_task_with_every_test_tasks_z() {
         &[&common[..], &["--json", "cross.json"]].concat(),
         dir.path(),
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = stdout_of_success(&out);
     assert!(stdout.contains("own gain"), "{stdout}");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("cross.json")).unwrap())
