@@ -27,8 +27,8 @@ pub enum Setting {
     Cpu,
     /// The CPU setting with five times the gradient steps per iteration and the KL weight of
     /// PEARL's code (0.1): the budget at which the context chooses the formula on
-    /// Half-Cheetah-vel and lunar lander lands, its context not measurably helping there (half
-    /// an hour to an hour a run on one core).
+    /// Half-Cheetah-vel and lunar lander lands, its context worth a small gain there (half an
+    /// hour to an hour a run on one core).
     CpuLong,
     /// The paper's numbers; needs a GPU-days budget.
     Paper,
