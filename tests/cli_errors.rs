@@ -264,6 +264,46 @@ fn the_cross_matrix_scores_every_test_task_with_every_test_tasks_z() {
 }
 
 #[test]
+fn evaluate_takes_the_number_of_prior_trajectories_the_protocol_infers_z_from() {
+    let exe = binary("csp-train");
+    let dir = tempfile::tempdir().unwrap();
+    let model = shipped_model();
+    let model = model.to_str().unwrap();
+    let common = ["evaluate", "--run", model, "--runs", "1"];
+    let prior_of = |extra: &[&str]| {
+        let out = run(
+            &exe,
+            &[&common[..], &["--json", "e.json"], extra].concat(),
+            dir.path(),
+        );
+        let stdout = stdout_of_success(&out);
+        let e: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("e.json")).unwrap())
+                .unwrap();
+        (stdout, e["prior_trajectories"].as_u64().unwrap())
+    };
+    // The run's own protocol (PEARL's two) unless told otherwise, and then the header says so.
+    let (stdout, n) = prior_of(&[]);
+    assert_eq!(n, 2);
+    assert!(!stdout.contains("prior trajectories"), "{stdout}");
+    let (stdout, n) = prior_of(&["--prior-trajectories", "3"]);
+    assert_eq!(n, 3);
+    assert!(stdout.contains("3 prior trajectories"), "{stdout}");
+    // z is inferred from them: none is refused.
+    let out = run(
+        &exe,
+        &[&common[..], &["--prior-trajectories", "0"]].concat(),
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--prior-trajectories: expected at least 1"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn csp_train_errors_are_one_line_and_exit_1() {
     let exe = binary("csp-train");
     let dir = tempfile::tempdir().unwrap();

@@ -14,6 +14,11 @@ ablation.json (`csp-train evaluate --cross-matrix [--tasks train]`), the cross m
 gain: what a task's own formula does on it beyond its task's difficulty and its formula's
 quality, per seed and across seeds.
 
+A study of the same model with more context (`csp-train evaluate --prior-trajectories N`,
+tools/context_length.sh) sits beside them as ablation-prior<N>.json, cross-prior<N>.json and
+cross-train-prior<N>.json; it is reported as the variant `<variant> prior<N>`, paired with the
+variant's own protocol seed by seed.
+
     python3 tools/context_table.py [ROOT...]
 
 ROOT defaults to runs/context and results/models. Under results/models a directory is named
@@ -51,15 +56,31 @@ def family_names():
 
 
 def ablations(root):
-    """(family, variant, seed, path) of every ablation.json under root, in either layout."""
-    for f in sorted(root.glob("*/*/seed*/ablation.json")):
-        yield f.parts[-4], f.parts[-3], f.parts[-2], f
-    for f in sorted(root.glob("*-seed*/ablation.json")):
+    """(family, variant, seed, path) of every ablation.json under root, in either layout, and
+    of every ablation-prior<N>.json (variant `<variant> prior<N>`)."""
+    for f in sorted(root.glob("*/*/seed*/ablation*.json")):
+        if (v := with_context_length(f.parts[-3], f)) is not None:
+            yield f.parts[-4], v, f.parts[-2], f
+    for f in sorted(root.glob("*-seed*/ablation*.json")):
         name, seed = f.parent.name.rsplit("-", 1)
         family = next((fam for fam in family_names() if name.startswith(fam)), None)
-        if family is not None:
-            variant = name[len(family) + 1 :] or "encoder"
-            yield family, variant, seed, f
+        if family is not None and (v := with_context_length(name[len(family) + 1 :] or "encoder", f)):
+            yield family, v, seed, f
+
+
+def with_context_length(variant, f):
+    """The variant an ablation file reports: `variant` for ablation.json, `variant prior<N>`
+    for ablation-prior<N>.json, None for any other name."""
+    m = re.fullmatch(r"ablation(?:-prior(\d+))?\.json", f.name)
+    if m is None:
+        return None
+    return variant if m.group(1) is None else f"{variant} prior{m.group(1)}"
+
+
+def beside(f, name):
+    """The file `name` (cross.json, cross-train.json) of the same study as the ablation file f:
+    cross-prior8.json beside ablation-prior8.json."""
+    return f.parent / (name.removesuffix(".json") + f.name.removeprefix("ablation"))
 
 
 def main():
@@ -132,7 +153,7 @@ def print_cross(found):
     by_variant = defaultdict(list)
     for (family, seed, variant), f in sorted(found.items()):
         for tasks, name in [("test", "cross.json"), ("train", "cross-train.json")]:
-            c = f.parent / name
+            c = beside(f, name)
             if c.exists():
                 by_variant[(family, variant, tasks)].append((seed, json.loads(c.read_text())))
     if not by_variant:
@@ -165,7 +186,7 @@ def print_cross(found):
 
 def budget(variant):
     """The `-<N>x` suffix of a variant's name ('' at the CPU setting's budget)."""
-    m = re.search(r"-\d+x$", variant)
+    m = re.search(r"-\d+x(?= |$)", variant)
     return m.group(0) if m else ""
 
 
@@ -176,6 +197,9 @@ def print_paired(by_seed):
     for i, (family, a) in enumerate(variants):
         for family_b, b in variants[i + 1 :]:
             if family_b != family or budget(a) != budget(b):
+                continue
+            # A study with more context is paired with its own variant's protocol only.
+            if (" prior" in a or " prior" in b) and a.split(" prior")[0] != b.split(" prior")[0]:
                 continue
             seeds = sorted(s for f, v, s in by_seed if f == family and v == a and (f, b, s) in by_seed)
             if len(seeds) < 2:

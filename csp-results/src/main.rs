@@ -25,9 +25,11 @@ finds every run under RUNS (a directory holding config.toml; the matrix script l
 as RUNS/<family>/<policy>/seed<S>), and for each finished run reads or computes its summary
 (RUN/summary.json): the evaluation protocol with the deployed policy on every test and train
 task (csp-train's evaluation code; the same numbers as `csp-train evaluate --runs N`), a random
-policy on the test tasks, and for CSP every test task exported and verified as
-`csp-export --all-test-tasks --stats` does (exported files in RUN/export/). A summary is
-recomputed only when the run has a newer checkpoint or other options were asked for.
+policy on the test tasks, for a contextual run the context ablation and the test tasks' cross
+matrix (`csp-train evaluate --context-ablation`, `--cross-matrix`), and for CSP every test task
+exported and verified as `csp-export --all-test-tasks --stats` does (exported files in
+RUN/export/). A summary is recomputed only when the run has a newer checkpoint or other
+options were asked for; one from before the cross matrix existed gets the matrix alone.
 
 Writes into --out: table.md and table.csv (mean ± std over seeds per family), curves/*.png and
 curves.png (test return against env steps, mean over seeds, min-max shaded), policies/

@@ -18,7 +18,10 @@
 //! * **Context** (every contextual run): the context ablation on the test tasks (own,
 //!   farthest train task's, shuffled and prior z), with its path sets, coefficient spread and
 //!   linear probe: exactly what `csp-train evaluate --run RUN --context-ablation --runs N
-//!   --seed S` prints.
+//!   --seed S` prints; and the cross matrix on the test tasks (every test task with every
+//!   test task's z, `csp-train evaluate --run RUN --cross-matrix --runs N --seed S`), whose
+//!   own gain is what a task's own z is worth to it beyond its difficulty and its formula's
+//!   quality.
 //!
 //! A summary is current when it names the run's newest checkpoint and was made with the same
 //! options; otherwise it is recomputed.
@@ -33,6 +36,7 @@ use csp_export::print::{self, Format};
 use csp_export::stats::pearl_actor_flops;
 use csp_train::config::{PolicyKind, Setting};
 use csp_train::inference::ablation::{ContextAblation, context_ablation};
+use csp_train::inference::cross::{CrossMatrix, cross_matrix};
 use csp_train::inference::model::{CspModel, TrainedPolicy};
 use csp_train::rollout::evaluate::{evaluate_tasks, random_policy_return};
 use csp_train::run::metrics::Metrics;
@@ -152,6 +156,10 @@ pub struct RunSummary {
     /// absent in records summarised before it existed.
     #[serde(default)]
     pub context: Option<ContextAblation>,
+    /// The cross matrix on the test tasks (`csp-train evaluate --cross-matrix`); absent in
+    /// records summarised before it existed.
+    #[serde(default)]
+    pub cross: Option<CrossMatrix>,
 }
 
 impl RunSummary {
@@ -214,13 +222,24 @@ pub fn summary(run: &Run, opts: &SummaryOptions, cached_only: bool) -> Result<(R
     }
     if path.is_file() {
         let old = RunSummary::load(&path);
-        // A run directory's summary from before the context ablation is recomputed to add it
-        // (a record's cannot be: it has no model).
-        if let Ok(s) = &old
+        // A run directory's summary from before the context ablation is recomputed to add it;
+        // one from before the cross matrix gets the matrix alone (a record's cannot be: it has
+        // no model).
+        if let Ok(s) = old
             && s.is_current(run, opts)
-            && (s.context.is_some() || s.latent_dim == 0)
         {
-            return Ok((s.clone(), false));
+            if s.latent_dim == 0 || s.context.is_some() && s.cross.is_some() {
+                return Ok((s, false));
+            }
+            if s.context.is_some() && !cached_only {
+                let p = TrainedPolicy::load(&run.dir, &Device::Cpu)?;
+                let s = RunSummary {
+                    cross: Some(test_cross_matrix(&p, opts)?),
+                    ..s
+                };
+                s.save(&path)?;
+                return Ok((s, true));
+            }
         }
     }
     if cached_only {
@@ -233,6 +252,19 @@ pub fn summary(run: &Run, opts: &SummaryOptions, cached_only: bool) -> Result<(R
     let s = compute(run, opts)?;
     s.save(&path)?;
     Ok((s, true))
+}
+
+/// The cross matrix of `p`'s test tasks, seeded like `csp-train evaluate --cross-matrix --seed
+/// S`: the same figures.
+fn test_cross_matrix(p: &TrainedPolicy, opts: &SummaryOptions) -> Result<CrossMatrix> {
+    let family = csp_envs::family(&p.config.env)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.eval_seed);
+    cross_matrix(
+        &p.protocol(family.as_ref(), opts.runs_per_task),
+        &p.tasks.test,
+        &mut rng,
+    )
+    .context("the cross matrix")
 }
 
 /// Evaluates and (for CSP) exports the run's newest checkpoint.
@@ -248,16 +280,10 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
     let family =
         csp_envs::family(&p.config.env).with_context(|| format!("run {}", run.dir.display()))?;
     let spec = family.spec();
+    let protocol = p.protocol(family.as_ref(), opts.runs_per_task);
     let eval = |tasks: &[csp_envs::Task]| -> Result<SetResult> {
         let mut rng = ChaCha8Rng::seed_from_u64(opts.eval_seed);
-        let s = evaluate_tasks(
-            &p.model,
-            family.as_ref(),
-            tasks,
-            opts.runs_per_task,
-            p.config.eval_prior_trajectories,
-            &mut rng,
-        )?;
+        let s = evaluate_tasks(&protocol, tasks, &mut rng)?;
         Ok(SetResult {
             mean_return: s.mean_return,
             per_task: s.per_task,
@@ -286,17 +312,12 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
     let context = if p.model.is_contextual() {
         // Seeded like `csp-train evaluate --context-ablation --seed S`: the same figures.
         let mut rng = ChaCha8Rng::seed_from_u64(opts.eval_seed);
-        Some(
-            context_ablation(
-                &p.model,
-                family.as_ref(),
-                &p.tasks,
-                opts.runs_per_task,
-                p.config.eval_prior_trajectories,
-                &mut rng,
-            )
-            .context("the context ablation")?,
-        )
+        Some(context_ablation(&protocol, &p.tasks, &mut rng).context("the context ablation")?)
+    } else {
+        None
+    };
+    let cross = if p.model.is_contextual() {
+        Some(test_cross_matrix(&p, opts)?)
     } else {
         None
     };
@@ -327,6 +348,7 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
         exports,
         pearl_actor_flops: pearl_actor_flops(spec.obs_dim, latent_dim, spec.action_dim),
         context,
+        cross,
     })
 }
 

@@ -78,6 +78,8 @@ pub struct MethodRow {
     pub own_minus_far: Option<Stat>,
     pub own_minus_shuffled: Option<Stat>,
     pub own_minus_prior: Option<Stat>,
+    /// The cross matrix's mean own gain, over the seeds that have one.
+    pub own_gain: Option<Stat>,
     pub path_sets: Option<Stat>,
     pub coefficient_task_r2: Option<Stat>,
     pub probe_r2: Option<Stat>,
@@ -112,6 +114,7 @@ impl MethodRow {
             own_minus_far: col(&|r| r.context.as_ref().map(|c| c.own_minus_far.mean)),
             own_minus_shuffled: col(&|r| r.context.as_ref().map(|c| c.own_minus_shuffled.mean)),
             own_minus_prior: col(&|r| r.context.as_ref().map(|c| c.own_minus_prior.mean)),
+            own_gain: col(&|r| r.cross.as_ref().map(|c| c.own_gain_mean.mean)),
             path_sets: col(&|r| {
                 r.context
                     .as_ref()
@@ -330,18 +333,21 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
         "\n### Does the context choose the policy? (test tasks, mean ± std over seeds)\n\n\
          own: the protocol's z; far: the z of the train task farthest in task-parameter space; \
          shuffled: another test task's z; prior: z = 0 (`csp-train evaluate --context-ablation`). \
+         Own gain: what a test task's own z is worth to it beyond its difficulty and its formula's \
+         quality, from the matrix of every test task scored with every test task's z \
+         (`csp-train evaluate --cross-matrix`; 0 when the context picks nothing task-specific). \
          Coeff. R^2: how well the test task's parameters predict the coefficients every task keeps \
          (cross-validated, median over coefficients; near 1: they follow the task). Probe R^2: how \
          well the train tasks' z predicts their parameters.\n\n\
-         | family | method | seeds | own - far | own - shuffled | own - prior | path sets | coeff. R^2 | probe R^2 |\n\
-         |---|---|---|---|---|---|---|---|---|"
+         | family | method | seeds | own - far | own - shuffled | own - prior | own gain | path sets | coeff. R^2 | probe R^2 |\n\
+         |---|---|---|---|---|---|---|---|---|---|"
     );
     for r in rows {
         for (name, m) in [("CSP", &r.csp), ("PEARL", &r.pearl)] {
             let Some(m) = m else { continue };
             let _ = writeln!(
                 s,
-                "| {} ({}) | {name} | {} of {} | {} | {} | {} | {} | {} | {} |",
+                "| {} ({}) | {name} | {} of {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.family,
                 r.setting.name(),
                 m.context_seeds,
@@ -349,6 +355,7 @@ pub fn markdown(rows: &[FamilyRow]) -> String {
                 show(m.own_minus_far, 1),
                 show(m.own_minus_shuffled, 1),
                 show(m.own_minus_prior, 1),
+                show(m.own_gain, 1),
                 show(m.path_sets, 1),
                 show(m.coefficient_task_r2, 2),
                 show(m.probe_r2, 2),
@@ -393,6 +400,7 @@ pub const CSV_COLUMNS: &[&str] = &[
     "csp_own_minus_far",
     "csp_own_minus_shuffled",
     "csp_own_minus_prior",
+    "csp_own_gain",
     "csp_path_sets",
     "csp_coefficient_task_r2",
     "csp_probe_r2",
@@ -400,6 +408,7 @@ pub const CSV_COLUMNS: &[&str] = &[
     "pearl_own_minus_far",
     "pearl_own_minus_shuffled",
     "pearl_own_minus_prior",
+    "pearl_own_gain",
     "pearl_probe_r2",
 ];
 
@@ -454,6 +463,7 @@ pub fn csv(rows: &[FamilyRow]) -> String {
             cells.push(mean(m, |m| m.own_minus_far));
             cells.push(mean(m, |m| m.own_minus_shuffled));
             cells.push(mean(m, |m| m.own_minus_prior));
+            cells.push(mean(m, |m| m.own_gain));
             if symbolic {
                 cells.push(mean(m, |m| m.path_sets));
                 cells.push(mean(m, |m| m.coefficient_task_r2));
@@ -515,6 +525,7 @@ mod tests {
             exports,
             pearl_actor_flops: 365_000,
             context: None,
+            cross: None,
         }
     }
 

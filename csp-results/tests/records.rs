@@ -1,6 +1,7 @@
 //! `csp-results` keeps a record of every run it tabulates, and the table rebuilt from the
 //! records alone (the run directory deleted) is the same table.
 
+use csp_results::summary::RunSummary;
 use csp_train::config::{Setting, family_defaults};
 use csp_train::run::trainer::Trainer;
 use std::path::Path;
@@ -51,6 +52,37 @@ fn the_table_is_rebuilt_from_the_run_records_once_the_run_is_gone() {
     assert!(!record.join("checkpoints").exists());
     let exports = std::fs::read_dir(record.join("export")).unwrap().count();
     assert!(exports > 0, "the record keeps the exported policies");
+
+    // The summary holds the cross matrix of the test tasks, and the table its own gain.
+    let summary = RunSummary::load(&run.join("summary.json")).unwrap();
+    let cross = summary
+        .cross
+        .clone()
+        .expect("a contextual run's cross matrix");
+    let n = summary.test.per_task.len();
+    assert_eq!(cross.returns.len(), n);
+    assert!(cross.returns.iter().all(|row| row.len() == n));
+    let table = read(&first.join("table.md"));
+    assert!(table.contains("| own gain |"), "{table}");
+    let csv = read(&first.join("table.csv"));
+    let (header, row) = csv.split_once('\n').unwrap();
+    let col = header.split(',').position(|c| c == "csp_own_gain").unwrap();
+    let cell: f64 = row.split(',').nth(col).unwrap().parse().unwrap();
+    assert_eq!(cell, cross.own_gain_mean.mean);
+
+    // A summary made before the cross matrix existed gets the matrix alone, the same one:
+    // the rest is kept as it was (a marked field stays marked), not recomputed.
+    let marked = RunSummary {
+        random_test_return: -1234.5,
+        ..summary.clone()
+    };
+    let without = RunSummary {
+        cross: None,
+        ..marked.clone()
+    };
+    without.save(&run.join("summary.json")).unwrap();
+    csp_results(&args);
+    assert_eq!(RunSummary::load(&run.join("summary.json")).unwrap(), marked);
 
     // The run is gone: the records alone give the same table, curves and policies.
     std::fs::remove_dir_all(&runs).unwrap();

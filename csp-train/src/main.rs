@@ -3,7 +3,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use csp_train::config::{ConfigOverrides, resolve};
-use csp_train::inference::context::{ContextFile, collect_context};
+use csp_train::inference::context::{ContextFile, collect_longer_context};
 use csp_train::inference::model::{CspModel, TrainedPolicy};
 use csp_train::rollout::evaluate::evaluate_tasks;
 use csp_train::run::sweep::{Matrix, MatrixArgs, SlurmOptions, Start};
@@ -205,6 +205,12 @@ struct EvaluateArgs {
     /// Evaluation runs per task (default: the run's eval_runs).
     #[arg(long)]
     runs: Option<usize>,
+    /// Trajectories with z from the prior that the protocol runs in a task, as its context,
+    /// before it infers z (default: the run's eval_prior_trajectories, 2 as in PEARL's
+    /// protocol). More of them shows how much the context's choice of formula gains from more
+    /// transitions; any study below takes it too.
+    #[arg(long)]
+    prior_trajectories: Option<usize>,
     /// Seed of the evaluation's RNG (prior z samples, resets).
     #[arg(long, default_value_t = 12345)]
     seed: u64,
@@ -254,6 +260,11 @@ struct CollectArgs {
     /// Seed of the prior z samples and resets.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Trajectories to collect (default: the run's eval_prior_trajectories, the evaluation
+    /// protocol's 2). A longer context gives a z closer to the task's own; `evaluate
+    /// --prior-trajectories N` measures what that is worth to the formula.
+    #[arg(long)]
+    prior_trajectories: Option<usize>,
     /// Free-text label stored in the file.
     #[arg(long)]
     label: Option<String>,
@@ -385,55 +396,47 @@ fn evaluate(a: EvaluateArgs) -> Result<()> {
         other => bail!("--tasks: expected test, train or all, got `{other}`"),
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed);
+    let mut protocol = p.protocol(family.as_ref(), runs);
+    if let Some(n) = a.prior_trajectories {
+        if n == 0 && p.model.is_contextual() {
+            bail!("--prior-trajectories: expected at least 1 (z is inferred from them), got 0");
+        }
+        protocol.n_prior = n;
+    }
+    // Said where it is not the run's own protocol.
+    let prior = match a.prior_trajectories {
+        Some(n) => format!(", {n} prior trajectories"),
+        None => String::new(),
+    };
     if a.cross_matrix {
         let [(name, tasks)] = sets[..] else {
             bail!("--cross-matrix: one task set at a time (--tasks test or train)");
         };
-        let m = csp_train::inference::cross::cross_matrix(
-            &p.model,
-            family.as_ref(),
-            tasks,
-            runs,
-            p.config.eval_prior_trajectories,
-            &mut rng,
-        )?;
-        let tasks = format!("{} {name} tasks", tasks.len());
+        let m = csp_train::inference::cross::cross_matrix(&protocol, tasks, &mut rng)?;
+        let tasks = format!("{} {name} tasks{prior}", tasks.len());
         return print_study(&p, &tasks, &m.report(), a.json.as_deref(), &m);
     }
     if a.context_ablation {
-        let r = csp_train::inference::ablation::context_ablation(
-            &p.model,
-            family.as_ref(),
-            &p.tasks,
-            runs,
-            p.config.eval_prior_trajectories,
-            &mut rng,
-        )?;
+        let r = csp_train::inference::ablation::context_ablation(&protocol, &p.tasks, &mut rng)?;
         if let Some(path) = &a.plot {
             let title = format!("{}: context ablation", p.config.env);
             csp_train::run::plots::ablation_chart(path, &title, &r)?;
         }
-        let tasks = format!("{} test tasks", p.tasks.test.len());
+        let tasks = format!("{} test tasks{prior}", p.tasks.test.len());
         return print_study(&p, &tasks, &r.report(), a.json.as_deref(), &r);
     }
     let mut json = serde_json::Map::new();
     json.insert("checkpoint".into(), p.source.display().to_string().into());
     json.insert("iteration".into(), p.iteration.into());
     json.insert("runs_per_task".into(), runs.into());
+    json.insert("prior_trajectories".into(), protocol.n_prior.into());
     println!(
-        "{} (iteration {}), {runs} run(s) per task, deployed policy",
+        "{} (iteration {}), {runs} run(s) per task{prior}, deployed policy",
         p.source.display(),
         p.iteration
     );
     for (name, tasks) in sets {
-        let s = evaluate_tasks(
-            &p.model,
-            family.as_ref(),
-            tasks,
-            runs,
-            p.config.eval_prior_trajectories,
-            &mut rng,
-        )?;
+        let s = evaluate_tasks(&protocol, tasks, &mut rng)?;
         for (i, (t, r)) in tasks.iter().zip(&s.per_task).enumerate() {
             println!("  {name} task {i:2} {}: {r:.2}", serde_json::to_string(t)?);
         }
@@ -491,7 +494,13 @@ fn collect(a: CollectArgs) -> Result<()> {
         ),
         _ => bail!("choose the task with one of --test-task N, --train-task N or --task JSON"),
     };
-    let mut ctx: ContextFile = collect_context(&model, &task, a.seed)?;
+    let n_prior = a
+        .prior_trajectories
+        .unwrap_or(model.config().eval_prior_trajectories);
+    if n_prior == 0 {
+        bail!("--prior-trajectories: expected at least 1, got 0");
+    }
+    let mut ctx: ContextFile = collect_longer_context(&model, &task, a.seed, n_prior)?;
     // An absolute path and the model's digest: the context is read from other directories.
     ctx.name_model(&a.run, &a.out)?;
     ctx.label = Some(a.label.unwrap_or(label));

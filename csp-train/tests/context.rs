@@ -8,6 +8,7 @@ use csp_train::config::{
 };
 use csp_train::inference::ablation::context_ablation;
 use csp_train::inference::cross::{CrossMatrix, cross_matrix};
+use csp_train::rollout::evaluate::Protocol;
 use csp_train::run::trainer::Trainer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -116,16 +117,26 @@ fn train(c: TrainConfig, family: SignFamily) -> (tempfile::TempDir, Trainer) {
     (dir, t)
 }
 
+/// The protocol the tests score with: 2 runs per task or cell, 2 prior trajectories.
+fn protocol<'a>(t: &'a Trainer, family: &'a SignFamily) -> Protocol<'a> {
+    Protocol {
+        model: &t.learner.policy,
+        family,
+        runs: 2,
+        n_prior: 2,
+    }
+}
+
 fn ablate(t: &Trainer) -> csp_train::inference::ablation::ContextAblation {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let family = SignFamily { inert: false };
-    context_ablation(&t.learner.policy, &family, t.tasks(), 2, 2, &mut rng).unwrap()
+    context_ablation(&protocol(t, &family), t.tasks(), &mut rng).unwrap()
 }
 
 fn cross(t: &Trainer, inert: bool) -> CrossMatrix {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let family = SignFamily { inert };
-    let m = cross_matrix(&t.learner.policy, &family, &t.tasks().test, 2, 2, &mut rng).unwrap();
+    let m = cross_matrix(&protocol(t, &family), &t.tasks().test, &mut rng).unwrap();
     eprintln!("{}", m.report());
     m
 }

@@ -105,11 +105,8 @@ fn run(args: &Args) -> Result<()> {
     );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(EVAL_SEED);
     let protocol = evaluate_tasks(
-        model.policy(),
-        family.as_ref(),
+        &model.protocol(family.as_ref(), args.eval_runs),
         &tasks,
-        args.eval_runs,
-        model.config().eval_prior_trajectories,
         &mut rng,
     )?;
 

@@ -50,6 +50,7 @@ pub struct Options {
 
 pub fn run(root: &Path, opts: &Options) -> Result<()> {
     let started = Instant::now();
+    report_free_disk(root);
     step("fetch MuJoCo", || {
         crate::mujoco::ensure_mujoco(root).map(|_| ())
     })?;
@@ -235,7 +236,7 @@ fn bash_env(root: &Path, script: &str, args: &[&str], env: &[(&str, &str)]) -> R
     let status = Command::new("bash")
         .arg(script)
         .args(args)
-        .envs(env.iter().copied())
+        .envs(SUITE_ENV.iter().chain(env).copied())
         .current_dir(root)
         .status()
         .context("could not start bash")?;
@@ -369,10 +370,52 @@ fn ensure_target(target: &str, install: bool) -> bool {
                 .unwrap_or(false)
 }
 
+/// Disk the suite needs, about: its debug, release-wheel and `no_std` builds with incremental
+/// compilation off (see [`SUITE_ENV`]), plus MuJoCo and the wheel's virtualenv.
+const DISK_NEEDED_GIB: f64 = 4.0;
+
+/// What `cargo` runs under in every step, besides the lint environment. Incremental
+/// compilation is off: a suite's build is compiled once, and incremental's caches would add
+/// about 1.2 GiB of disk to it for nothing.
+const SUITE_ENV: &[(&str, &str)] = &[("CARGO_INCREMENTAL", "0")];
+
+/// Free disk under `root` in GiB, from `df` (None where it cannot be read).
+fn free_disk_gib(root: &Path) -> Option<f64> {
+    let out = Command::new("df").args(["-Pk"]).arg(root).output().ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let kib: f64 = text
+        .lines()
+        .nth(1)?
+        .split_whitespace()
+        .nth(3)?
+        .parse()
+        .ok()?;
+    Some(kib / (1024.0 * 1024.0))
+}
+
+/// Prints the free disk, with a warning when it is less than the suite needs, so that a
+/// build that dies of a full disk says so before it starts.
+fn report_free_disk(root: &Path) {
+    match free_disk_gib(root) {
+        Some(gib) if gib < DISK_NEEDED_GIB => println!(
+            "warning: {gib:.1} GiB of disk free under {}; the suite's builds take about \
+             {DISK_NEEDED_GIB} GiB",
+            root.display()
+        ),
+        Some(gib) => println!("disk: {gib:.1} GiB free under {}", root.display()),
+        None => println!("disk: could not read the free space (`df` failed)"),
+    }
+}
+
 fn step(name: &str, f: impl FnOnce() -> Result<()>) -> Result<()> {
     println!("\n==> {name}");
     let t = Instant::now();
-    f().with_context(|| format!("step `{name}` failed"))?;
+    f().with_context(|| {
+        let disk = free_disk_gib(Path::new("."))
+            .map(|g| format!(" ({g:.1} GiB of disk free)"))
+            .unwrap_or_default();
+        format!("step `{name}` failed{disk}")
+    })?;
     println!("==> {name}: ok ({:.0} s)", t.elapsed().as_secs_f64());
     Ok(())
 }
@@ -391,7 +434,7 @@ fn cargo_env(root: &Path, args: &[&str], env: &[(&str, &str)]) -> Result<()> {
     println!("$ cargo {}", args.join(" "));
     let status = Command::new(cargo)
         .args(args)
-        .envs(env.iter().copied())
+        .envs(SUITE_ENV.iter().chain(env).copied())
         .current_dir(root)
         .status()
         .context("could not start cargo")?;

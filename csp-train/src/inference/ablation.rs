@@ -23,11 +23,10 @@ use crate::inference::probe::{
     distinct_path_sets, probe_r2,
 };
 use crate::nets::host::HostActor;
-use crate::nets::policy::PolicyNets;
-use crate::rollout::evaluate::{deployed_return, evaluate_task, protocol_z};
+use crate::rollout::evaluate::{Protocol, deployed_return, evaluate_task, protocol_z};
 use crate::task_space::TaskSpace;
 use anyhow::{Result, bail};
-use csp_envs::{TaskFamily, TaskSet};
+use csp_envs::TaskSet;
 use csp_runtime::arch::is_selected;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -105,16 +104,19 @@ pub struct ContextAblation {
     pub z: Vec<Vec<f32>>,
 }
 
-/// Runs the ablation on `tasks.test`, `runs` times per task and condition, with the protocol's
-/// `n_prior` prior trajectories; the far condition and the probe use `tasks.train`.
+/// Runs the ablation on `tasks.test`, the protocol's `runs` times per task and condition; the
+/// far condition and the probe use `tasks.train`.
 pub fn context_ablation(
-    model: &PolicyNets,
-    family: &dyn TaskFamily,
+    protocol: &Protocol,
     tasks: &TaskSet,
-    runs: usize,
-    n_prior: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<ContextAblation> {
+    let Protocol {
+        model,
+        family,
+        runs,
+        n_prior,
+    } = *protocol;
     if !model.is_contextual() {
         bail!("a single-task model takes no context: there is nothing to ablate");
     }

@@ -295,11 +295,23 @@ fn json_path_at(prefix: &str) -> String {
 /// accumulated as a context. RNG streams come from `seed`. In single-task mode the context is
 /// one trajectory of the deployed policy (the model ignores it).
 pub fn collect_context(model: &CspModel, task: &Task, seed: u64) -> Result<ContextFile> {
+    collect_longer_context(model, task, seed, model.config().eval_prior_trajectories)
+}
+
+/// [`collect_context`] with `n_prior` prior trajectories instead of the protocol's number: a
+/// longer context, from which a contextual model infers a z closer to the task's own
+/// (`csp-train evaluate --prior-trajectories` measures what that is worth). At least one.
+pub fn collect_longer_context(
+    model: &CspModel,
+    task: &Task,
+    seed: u64,
+    n_prior: usize,
+) -> Result<ContextFile> {
     let fam = csp_envs::family(model.family())?;
     let mut env = fam.make_env()?;
     env.set_task(task)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let n_prior = model.config().eval_prior_trajectories.max(1);
+    let n_prior = n_prior.max(1);
     let transitions = if model.is_single_task() {
         let policy = model
             .policy()
@@ -362,6 +374,22 @@ mod tests {
         assert_eq!(ContextFile::load(&p).unwrap(), ctx);
         let z = m.posterior_mean(&ctx.transitions).unwrap();
         assert_eq!(z.len(), 5);
+    }
+
+    #[test]
+    fn a_longer_context_extends_the_protocols_with_more_trajectories() {
+        let m = CspModel::new_untrained("cartpole-fl-ood", 0, &Device::Cpu).unwrap();
+        let task = m.test_tasks()[3].clone();
+        let short = collect_context(&m, &task, 7).unwrap();
+        let same = collect_longer_context(&m, &task, 7, m.config().eval_prior_trajectories);
+        assert_eq!(same.unwrap(), short, "the protocol's number is the default");
+        let long = collect_longer_context(&m, &task, 7, 6).unwrap();
+        assert!(long.transitions.len() > short.transitions.len());
+        assert_eq!(
+            long.transitions[..short.transitions.len()],
+            short.transitions[..],
+            "the same first trajectories, then more"
+        );
     }
 
     #[test]

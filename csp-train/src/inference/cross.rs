@@ -19,10 +19,9 @@
 //! with one foreign formula per task; the matrix uses all `n - 1`.
 
 use crate::inference::ablation::Gap;
-use crate::nets::policy::PolicyNets;
-use crate::rollout::evaluate::{deployed_return, protocol_z};
+use crate::rollout::evaluate::{Protocol, deployed_return, protocol_z};
 use anyhow::{Result, bail};
-use csp_envs::{Task, TaskFamily};
+use csp_envs::Task;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -45,16 +44,18 @@ pub struct CrossMatrix {
     pub best_other_minus_own: Vec<f64>,
 }
 
-/// Scores each of `tasks` with each one's protocol z, `runs` times per cell, with the
-/// protocol's `n_prior` prior trajectories.
+/// Scores each of `tasks` with each one's protocol z, the protocol's `runs` times per cell.
 pub fn cross_matrix(
-    model: &PolicyNets,
-    family: &dyn TaskFamily,
+    protocol: &Protocol,
     tasks: &[Task],
-    runs: usize,
-    n_prior: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<CrossMatrix> {
+    let Protocol {
+        model,
+        family,
+        runs,
+        n_prior,
+    } = *protocol;
     if !model.is_contextual() {
         bail!("a single-task model takes no context: there is no matrix of contexts to score");
     }

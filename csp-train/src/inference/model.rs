@@ -9,10 +9,11 @@ use crate::checkpoint::{ModelFile, read_model};
 use crate::config::{PolicyKind, Setting, TrainConfig, family_defaults};
 use crate::nets::params::ParamStore;
 use crate::nets::policy::PolicyNets;
+use crate::rollout::evaluate::Protocol;
 use crate::transition::Transition;
 use anyhow::{Result, bail};
 use candle_core::{DType, Device, Tensor};
-use csp_envs::{Task, TaskSet};
+use csp_envs::{Task, TaskFamily, TaskSet};
 use csp_runtime::SymbolicArch;
 use csp_runtime::arch::SELECT_THRESHOLD;
 use rand::SeedableRng;
@@ -59,6 +60,17 @@ impl TrainedPolicy {
             iteration: f.iteration,
             source: f.path,
         })
+    }
+
+    /// The evaluation protocol of this model on `family`, `runs` runs per task, with the run's
+    /// own number of prior trajectories.
+    pub fn protocol<'a>(&'a self, family: &'a dyn TaskFamily, runs: usize) -> Protocol<'a> {
+        Protocol {
+            model: &self.model,
+            family,
+            runs,
+            n_prior: self.config.eval_prior_trajectories,
+        }
     }
 }
 
@@ -112,6 +124,11 @@ impl CspModel {
             iteration: 0,
             source: PathBuf::from("<untrained>"),
         })
+    }
+
+    /// [`TrainedPolicy::protocol`].
+    pub fn protocol<'a>(&'a self, family: &'a dyn TaskFamily, runs: usize) -> Protocol<'a> {
+        self.inner.protocol(family, runs)
     }
 
     /// Registry name of the family, e.g. `cartpole-fl-ood`.

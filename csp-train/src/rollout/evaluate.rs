@@ -132,15 +132,39 @@ pub fn evaluate_task(
     })
 }
 
+/// The evaluation protocol of one model on one family, as every study of it runs it: `runs`
+/// runs per task (per cell, for the studies), each inferring z from `n_prior` trajectories
+/// with z from the prior (the run's `eval_prior_trajectories`).
+#[derive(Clone, Copy)]
+pub struct Protocol<'a> {
+    pub model: &'a PolicyNets,
+    pub family: &'a dyn TaskFamily,
+    pub runs: usize,
+    pub n_prior: usize,
+}
+
+impl std::fmt::Debug for Protocol<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Protocol")
+            .field("family", &self.family.name())
+            .field("runs", &self.runs)
+            .field("n_prior", &self.n_prior)
+            .finish_non_exhaustive()
+    }
+}
+
 /// The protocol on every task of `tasks`, `runs` times each.
 pub fn evaluate_tasks(
-    model: &PolicyNets,
-    family: &dyn TaskFamily,
+    protocol: &Protocol,
     tasks: &[Task],
-    runs: usize,
-    n_prior: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<EvalSummary> {
+    let Protocol {
+        model,
+        family,
+        runs,
+        n_prior,
+    } = *protocol;
     let mut env = family.make_env()?;
     let mut per_task = Vec::with_capacity(tasks.len());
     let mut kept = 0.0;

@@ -21,7 +21,7 @@ use crate::config::{TrainConfig, family_defaults};
 use crate::nets::noise::Noise;
 use crate::nets::params::HostTensors;
 use crate::rollout::collect::{Collected, TaskBuffers, ZSource, collect};
-use crate::rollout::evaluate::{EvalSummary, evaluate_tasks};
+use crate::rollout::evaluate::{EvalSummary, Protocol, evaluate_tasks};
 use crate::run::metrics::{Metrics, Row};
 use crate::sac::learner::Learner;
 use crate::sac::schedule;
@@ -649,14 +649,13 @@ impl Trainer {
             self.cfg.seed,
             STREAM_EVAL + 2 * iteration as u64 + test as u64,
         );
-        evaluate_tasks(
-            &self.learner.policy,
-            self.family.as_ref(),
-            &tasks,
-            self.cfg.eval_runs,
-            self.cfg.eval_prior_trajectories,
-            &mut rng,
-        )
+        let protocol = Protocol {
+            model: &self.learner.policy,
+            family: self.family.as_ref(),
+            runs: self.cfg.eval_runs,
+            n_prior: self.cfg.eval_prior_trajectories,
+        };
+        evaluate_tasks(&protocol, &tasks, &mut rng)
     }
 
     /// A meta-batch: task indices, RL batches and contexts from the sampling stream (with the
