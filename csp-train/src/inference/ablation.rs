@@ -23,7 +23,7 @@ use crate::inference::probe::{
     distinct_path_sets, probe_r2,
 };
 use crate::nets::host::HostActor;
-use crate::rollout::evaluate::{Protocol, deployed_return, evaluate_task, protocol_z};
+use crate::rollout::evaluate::{Protocol, deployed_return};
 use crate::task_space::TaskSpace;
 use anyhow::{Result, bail};
 use csp_envs::TaskSet;
@@ -111,12 +111,7 @@ pub fn context_ablation(
     tasks: &TaskSet,
     rng: &mut ChaCha8Rng,
 ) -> Result<ContextAblation> {
-    let Protocol {
-        model,
-        family,
-        runs,
-        n_prior,
-    } = *protocol;
+    let (model, runs) = (protocol.model, protocol.runs);
     if !model.is_contextual() {
         bail!("a single-task model takes no context: there is nothing to ablate");
     }
@@ -127,14 +122,14 @@ pub fn context_ablation(
         );
     }
     let space = TaskSpace::fit(&tasks.train)?;
-    let mut env = family.make_env()?;
+    let mut env = protocol.family.make_env()?;
     let z_of = |z: Option<Vec<f32>>| z.expect("contextual model");
 
     // The protocol's z of every train task (the far condition's pool and the probe's data).
     let mut z_train = Vec::with_capacity(tasks.train.len());
     for task in &tasks.train {
         env.set_task(task)?;
-        z_train.push(z_of(protocol_z(model, env.as_mut(), task, n_prior, rng)?.0));
+        z_train.push(z_of(protocol.z(env.as_mut(), task, rng)?.0));
     }
     let points: Vec<Vec<f64>> = tasks
         .train
@@ -151,7 +146,7 @@ pub fn context_ablation(
         let mut sum = 0.0;
         let mut zs = Vec::with_capacity(runs);
         for _ in 0..runs {
-            let e = evaluate_task(model, env.as_mut(), task, n_prior, rng)?;
+            let e = protocol.run(env.as_mut(), task, rng)?;
             sum += e.final_return;
             zs.push(e.z);
         }

@@ -19,7 +19,7 @@
 //! with one foreign formula per task; the matrix uses all `n - 1`.
 
 use crate::inference::ablation::Gap;
-use crate::rollout::evaluate::{Protocol, deployed_return, protocol_z};
+use crate::rollout::evaluate::{Protocol, deployed_return};
 use anyhow::{Result, bail};
 use csp_envs::Task;
 use rand_chacha::ChaCha8Rng;
@@ -50,12 +50,7 @@ pub fn cross_matrix(
     tasks: &[Task],
     rng: &mut ChaCha8Rng,
 ) -> Result<CrossMatrix> {
-    let Protocol {
-        model,
-        family,
-        runs,
-        n_prior,
-    } = *protocol;
+    let (model, runs) = (protocol.model, protocol.runs);
     if !model.is_contextual() {
         bail!("a single-task model takes no context: there is no matrix of contexts to score");
     }
@@ -63,14 +58,14 @@ pub fn cross_matrix(
     if n < 3 || runs == 0 {
         bail!("the cross matrix needs at least three tasks and one run ({n} tasks, {runs} runs)");
     }
-    let mut env = family.make_env()?;
+    let mut env = protocol.family.make_env()?;
     // Every task's `runs` draws of z, the columns' contexts.
     let mut draws: Vec<Vec<Vec<f32>>> = Vec::with_capacity(n);
     for task in tasks {
         env.set_task(task)?;
         let mut zs = Vec::with_capacity(runs);
         for _ in 0..runs {
-            let (z, _) = protocol_z(model, env.as_mut(), task, n_prior, rng)?;
+            let (z, _) = protocol.z(env.as_mut(), task, rng)?;
             zs.push(z.expect("a contextual model infers z"));
         }
         draws.push(zs);

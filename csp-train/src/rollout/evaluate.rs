@@ -143,6 +143,29 @@ pub struct Protocol<'a> {
     pub n_prior: usize,
 }
 
+impl Protocol<'_> {
+    /// The z the protocol infers on `task` (`env` set to it) from its prior trajectories, and
+    /// their returns ([`protocol_z`]).
+    pub fn z(
+        &self,
+        env: &mut dyn csp_envs::Env,
+        task: &Task,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Option<Vec<f32>>, Vec<f64>)> {
+        protocol_z(self.model, env, task, self.n_prior, rng)
+    }
+
+    /// One run of the protocol on `task` (`env` set to it): [`evaluate_task`].
+    pub fn run(
+        &self,
+        env: &mut dyn csp_envs::Env,
+        task: &Task,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<TaskEval> {
+        evaluate_task(self.model, env, task, self.n_prior, rng)
+    }
+}
+
 impl std::fmt::Debug for Protocol<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Protocol")
@@ -159,20 +182,15 @@ pub fn evaluate_tasks(
     tasks: &[Task],
     rng: &mut ChaCha8Rng,
 ) -> Result<EvalSummary> {
-    let Protocol {
-        model,
-        family,
-        runs,
-        n_prior,
-    } = *protocol;
-    let mut env = family.make_env()?;
+    let runs = protocol.runs;
+    let mut env = protocol.family.make_env()?;
     let mut per_task = Vec::with_capacity(tasks.len());
     let mut kept = 0.0;
     for task in tasks {
         env.set_task(task)?;
         let mut sum = 0.0;
         for _ in 0..runs {
-            let e = evaluate_task(model, env.as_mut(), task, n_prior, rng)?;
+            let e = protocol.run(env.as_mut(), task, rng)?;
             sum += e.final_return;
             kept += e.kept_paths as f64;
         }
