@@ -293,3 +293,42 @@ fn every_committed_model_carries_its_tensor_digest() {
         HostTensors::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
     }
 }
+
+/// `tools/context_table.py`, which prints the docs' context tables, reads the studies committed
+/// beside the models in `results/models/`: a shipped model's row shows its own - far as its
+/// JSON holds it, for the protocol's context (`ablation.json`) and a longer one
+/// (`ablation-prior8.json`, the variant `<variant> prior8`).
+#[test]
+fn the_context_table_reads_the_committed_studies() {
+    let out = std::process::Command::new("python3")
+        .args(["tools/context_table.py", "results/models"])
+        .current_dir(root())
+        .output()
+        .expect("running python3");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let dir = root().join("results/models/lunarlander-params-lowkl-5x-seed1");
+    for (file, variant) in [
+        ("ablation.json", "lowkl-5x"),
+        ("ablation-prior8.json", "lowkl-5x prior8"),
+    ] {
+        let a: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(file)).unwrap()).unwrap();
+        let gap = &a["own_minus_far"];
+        let shown = format!(
+            "| {:+.1} ± {:.1} |",
+            gap["mean"].as_f64().unwrap(),
+            gap["se"].as_f64().unwrap()
+        );
+        let start = format!("| lunarlander-params, seed1 | {variant} |");
+        let row = stdout
+            .lines()
+            .find(|l| l.starts_with(&start))
+            .unwrap_or_else(|| panic!("no row `{start}` in\n{stdout}"));
+        assert!(row.contains(&shown), "{row} lacks {shown}");
+    }
+}

@@ -18,6 +18,8 @@
 #   mlp       --policy mlp: PEARL's neural actor (reads z as an input)
 #   lowkl     --kl-weight 0.1: the KL term at PEARL's and the authors' code's weight (the
 #             appendix's table and the default say 1.0), z not detached
+#   mlp-lowkl PEARL's neural actor with the KL weight 0.1, z detached for it (its published
+#             form; `mlp-lowkl-5x` is `--setting cpu-long --policy mlp`)
 #   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
 #             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
 #             `lowkl-5x`, the same as `--setting cpu-long`; `encoder-10x`)
@@ -40,7 +42,8 @@ flags() {
         zgrad) echo "--actor-z-grad true" ;;
         mlp) echo "--policy mlp" ;;
         lowkl) echo "--actor-z-grad true --kl-weight 0.1" ;;
-        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl)" >&2; exit 2 ;;
+        mlp-lowkl) echo "--policy mlp --kl-weight 0.1" ;;
+        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl, mlp-lowkl)" >&2; exit 2 ;;
     esac
 }
 
