@@ -301,6 +301,19 @@ fn evaluate_takes_the_number_of_prior_trajectories_the_protocol_infers_z_from() 
         stderr.contains("--prior-trajectories: expected at least 1"),
         "{stderr}"
     );
+    // collect-context writes such a longer context: more transitions than the protocol's.
+    let transitions = |extra: &[&str]| -> usize {
+        let args = [
+            &["collect-context", "--run", model, "--test-task", "2"][..],
+            extra,
+        ]
+        .concat();
+        let out = run(&exe, &args, dir.path());
+        let stdout = stdout_of_success(&out);
+        let (_, rest) = stdout.split_once(": ").unwrap();
+        rest.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    assert!(transitions(&["--prior-trajectories", "3"]) > transitions(&[]));
 }
 
 #[test]

@@ -223,15 +223,15 @@ pub fn summary(run: &Run, opts: &SummaryOptions, cached_only: bool) -> Result<(R
     if path.is_file() {
         let old = RunSummary::load(&path);
         // A run directory's summary from before the context ablation is recomputed to add it;
-        // one from before the cross matrix gets the matrix alone (a record's cannot be: it has
-        // no model).
+        // one from before the cross matrix gets the matrix alone, unless only cached summaries
+        // are asked for (a record's cannot be: it has no model).
         if let Ok(s) = old
             && s.is_current(run, opts)
         {
-            if s.latent_dim == 0 || s.context.is_some() && s.cross.is_some() {
+            if s.latent_dim == 0 || s.context.is_some() && (s.cross.is_some() || cached_only) {
                 return Ok((s, false));
             }
-            if s.context.is_some() && !cached_only {
+            if s.context.is_some() {
                 let p = TrainedPolicy::load(&run.dir, &Device::Cpu)?;
                 let s = RunSummary {
                     cross: Some(test_cross_matrix(&p, opts)?),

@@ -494,12 +494,12 @@ fn collect(a: CollectArgs) -> Result<()> {
         ),
         _ => bail!("choose the task with one of --test-task N, --train-task N or --task JSON"),
     };
+    if a.prior_trajectories == Some(0) {
+        bail!("--prior-trajectories: expected at least 1, got 0");
+    }
     let n_prior = a
         .prior_trajectories
         .unwrap_or(model.config().eval_prior_trajectories);
-    if n_prior == 0 {
-        bail!("--prior-trajectories: expected at least 1, got 0");
-    }
     let mut ctx: ContextFile = collect_longer_context(&model, &task, a.seed, n_prior)?;
     // An absolute path and the model's digest: the context is read from other directories.
     ctx.name_model(&a.run, &a.out)?;
