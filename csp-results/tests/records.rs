@@ -81,6 +81,17 @@ fn the_table_is_rebuilt_from_the_run_records_once_the_run_is_gone() {
         ..marked.clone()
     };
     without.save(&run.join("summary.json")).unwrap();
+    // Asked for cached summaries only, it is taken as it is.
+    let cached: Vec<&Path> = args
+        .iter()
+        .copied()
+        .chain([Path::new("--cached-only")])
+        .collect();
+    csp_results(&cached);
+    assert_eq!(
+        RunSummary::load(&run.join("summary.json")).unwrap(),
+        without
+    );
     csp_results(&args);
     assert_eq!(RunSummary::load(&run.join("summary.json")).unwrap(), marked);
 
