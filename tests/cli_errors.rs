@@ -257,10 +257,7 @@ fn the_cross_matrix_scores_every_test_task_with_every_test_tasks_z() {
         &[&common[..], &["--tasks", "all"]].concat(),
         dir.path(),
     );
-    assert_eq!(out.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("one task set at a time"), "{stderr}");
-    assert!(out.stdout.is_empty());
+    fails(&out, 1, "csp-train", &["one task set at a time"]);
 }
 
 #[test]
@@ -295,11 +292,11 @@ fn evaluate_takes_the_number_of_prior_trajectories_the_protocol_infers_z_from() 
         &[&common[..], &["--prior-trajectories", "0"]].concat(),
         dir.path(),
     );
-    assert_eq!(out.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("--prior-trajectories: expected at least 1"),
-        "{stderr}"
+    fails(
+        &out,
+        1,
+        "csp-train",
+        &["--prior-trajectories: expected at least 1"],
     );
     // collect-context writes such a longer context: more transitions than the protocol's.
     let transitions = |extra: &[&str]| -> usize {
