@@ -11,7 +11,8 @@
 
 use crate::summary::{RunSummary, SUMMARY_FILE};
 use anyhow::{Context, Result, bail};
-use csp_train::config::{PolicyKind, TrainConfig};
+use clap::ValueEnum;
+use csp_train::config::{PolicyKind, Setting, TrainConfig, family_defaults};
 use std::path::{Path, PathBuf};
 
 /// How deep below the root run directories are looked for (`family/policy/seed` is 3).
@@ -35,8 +36,9 @@ impl Run {
     /// Reads `dir/config.toml` and `dir/checkpoints/LATEST`, or for a record (no
     /// `checkpoints/`, a `summary.json`) the summary's checkpoint.
     pub fn open(dir: &Path) -> Result<Run> {
-        let config = TrainConfig::load(&dir.join("config.toml"))
+        let mut config = TrainConfig::load(&dir.join("config.toml"))
             .with_context(|| format!("run {}", dir.display()))?;
+        config.setting = setting_of(&config);
         if is_record(dir) {
             let s = RunSummary::load(&dir.join(SUMMARY_FILE))
                 .with_context(|| format!("run record {}", dir.display()))?;
@@ -194,6 +196,35 @@ pub fn config_differences(a: &TrainConfig, b: &TrainConfig) -> Vec<(String, Stri
         .collect()
 }
 
+/// The setting a configuration is: its label (`setting` in config.toml) when it is that
+/// setting's defaults for its family, or else the one setting whose defaults it is, field for
+/// field but [`VARYING_FIELDS`]; its label when none is. A run trained as the CPU setting with
+/// the flags that add up to `cpu-long` (`--train-steps-per-iteration`, `--kl-weight`) is then
+/// tabulated with the `cpu-long` runs, not refused as a CPU-setting run of another
+/// configuration.
+pub fn setting_of(config: &TrainConfig) -> Setting {
+    let is = |s: Setting| {
+        family_defaults(&config.env, s).is_ok_and(|mut d| {
+            d.setting = config.setting;
+            d.policy = config.policy;
+            d.actor_z_grad = d.default_actor_z_grad();
+            config_differences(config, &d).is_empty()
+        })
+    };
+    if is(config.setting) {
+        return config.setting;
+    }
+    let matching: Vec<Setting> = Setting::value_variants()
+        .iter()
+        .copied()
+        .filter(|&s| is(s))
+        .collect();
+    match matching[..] {
+        [s] => s,
+        _ => config.setting,
+    }
+}
+
 /// Runs of one family and setting are averaged over seeds and CSP is compared with PEARL
 /// among them, so their configurations must agree but for [`VARYING_FIELDS`]; the error names
 /// the first pair of runs that does not and the fields they differ in.
@@ -278,6 +309,32 @@ mod tests {
             dirs,
             ["results/runs/s1", "runs/new/s0", "runs/new/s2"].map(Path::new)
         );
+    }
+
+    #[test]
+    fn a_configuration_is_the_setting_whose_defaults_it_is() {
+        use csp_train::config::{CPU_LONG_KL_WEIGHT, CPU_LONG_STEPS_FACTOR};
+        for policy in [PolicyKind::Symbolic, PolicyKind::Mlp] {
+            let mut cpu = family_defaults("lunarlander-params", Setting::Cpu).unwrap();
+            (cpu.seed, cpu.policy) = (4, policy);
+            cpu.actor_z_grad = cpu.default_actor_z_grad();
+            assert_eq!(setting_of(&cpu), Setting::Cpu);
+            // The CPU setting with the flags that add up to cpu-long, still labelled cpu.
+            let mut long = cpu.clone();
+            long.train_steps_per_iteration *= CPU_LONG_STEPS_FACTOR;
+            long.kl_weight = CPU_LONG_KL_WEIGHT;
+            assert_eq!(setting_of(&long), Setting::CpuLong, "{policy:?}");
+            // Half the way there is neither: the label stays, for check_comparable to refuse.
+            let mut half = cpu.clone();
+            half.kl_weight = CPU_LONG_KL_WEIGHT;
+            assert_eq!(setting_of(&half), Setting::Cpu);
+            // A run of cpu-long as labelled stays cpu-long, and so does the paper setting.
+            let mut labelled = long.clone();
+            labelled.setting = Setting::CpuLong;
+            assert_eq!(setting_of(&labelled), Setting::CpuLong);
+        }
+        let paper = family_defaults("hopper-params", Setting::Paper).unwrap();
+        assert_eq!(setting_of(&paper), Setting::Paper);
     }
 
     #[test]

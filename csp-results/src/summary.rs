@@ -163,12 +163,14 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
-    /// Whether this summary describes `run`'s newest checkpoint, made with `opts`.
+    /// Whether this summary describes `run`'s newest checkpoint under the setting its
+    /// configuration is, made with `opts`.
     pub fn is_current(&self, run: &Run, opts: &SummaryOptions) -> bool {
         self.format == SUMMARY_FORMAT
             && self.version == SUMMARY_VERSION
             && self.options == *opts
             && run.checkpoint.as_deref() == Some(self.checkpoint.as_str())
+            && self.setting == run.config.setting
     }
 
     pub fn finished(&self) -> bool {
@@ -331,7 +333,8 @@ pub fn compute(run: &Run, opts: &SummaryOptions) -> Result<RunSummary> {
         options: *opts,
         family: p.config.env.clone(),
         policy: p.config.policy,
-        setting: p.config.setting,
+        // The run's, which is the setting its configuration is (runs::setting_of).
+        setting: run.config.setting,
         seed: p.config.seed,
         checkpoint,
         trained_iterations: run.iteration,

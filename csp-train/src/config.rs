@@ -146,7 +146,7 @@ macro_rules! config {
 config! {
     /// Task family (registry name), e.g. `cartpole-fl-ood`.
     env: String,
-    /// Defaults table the run started from (`cpu` or `paper`).
+    /// Defaults table the run started from (`cpu`, `cpu-long` or `paper`).
     #[arg(value_enum)]
     setting: Setting,
     /// Actor: `symbolic` (CSP) or `mlp` (PEARL's neural actor).

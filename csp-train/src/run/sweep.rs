@@ -37,7 +37,7 @@ pub struct MatrixArgs {
         value_name = "SEEDS"
     )]
     pub seeds: Vec<u64>,
-    /// Defaults table of every run: `cpu` or `paper`
+    /// Defaults table of every run: `cpu`, `cpu-long` or `paper`
     #[arg(long, value_enum, default_value = "cpu")]
     pub setting: Setting,
     /// Compute device of every run [default: `cuda` for the paper setting, else `cpu`]
