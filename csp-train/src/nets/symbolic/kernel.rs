@@ -381,6 +381,50 @@ fn dot<T: Real>(a: &[T], b: &[T]) -> T {
     acc.iter().fold(tail, |s, &v| s + v)
 }
 
+/// Dot products computed together in [`dots_with_rows`]: as many independent sums in flight.
+const DOTS: usize = 4;
+
+/// `out[c] = dot(a, rows[c * B..][..B])` for every `c < out.len()`, [`DOTS`] rows at a time,
+/// each summed exactly as [`dot`] sums it (the same bits, without one sum waiting on the last).
+#[inline(always)]
+fn dots_with_rows<T: Real>(a: &[T], rows: &[T], batch: usize, out: &mut [T]) {
+    let row = |c: usize| &rows[c * batch..][..batch];
+    let full = out.len() - out.len() % DOTS;
+    for c in (0..full).step_by(DOTS) {
+        let d: [T; DOTS] = dots(a, [row(c), row(c + 1), row(c + 2), row(c + 3)]);
+        out[c..c + DOTS].copy_from_slice(&d);
+    }
+    for (c, o) in out.iter_mut().enumerate().skip(full) {
+        *o = dot(a, row(c));
+    }
+}
+
+/// [`dot`] of `a` with each of `b`, in the same order of additions.
+#[inline(always)]
+fn dots<T: Real, const N: usize>(a: &[T], b: [&[T]; N]) -> [T; N] {
+    let n = a.len();
+    let full = n - n % LANES;
+    let mut acc = [[T::ZERO; LANES]; N];
+    for i in (0..full).step_by(LANES) {
+        let x = &a[i..i + LANES];
+        for k in 0..N {
+            let y = &b[k][i..i + LANES];
+            for l in 0..LANES {
+                acc[k][l] = acc[k][l] + x[l] * y[l];
+            }
+        }
+    }
+    let mut out = [T::ZERO; N];
+    for k in 0..N {
+        let tail = a[full..]
+            .iter()
+            .zip(&b[k][full..n])
+            .fold(T::ZERO, |s, (&x, &y)| s + x * y);
+        out[k] = acc[k].iter().fold(tail, |s, &v| s + v);
+    }
+    out
+}
+
 /// `sum_i a[i]`, in [`LANES`] partial sums.
 #[inline(always)]
 fn sum<T: Real>(a: &[T]) -> T {
@@ -542,31 +586,52 @@ fn output<T: Real>(p: &Plan, w: &[T], b_out: T, x: &[T], batch: usize, row: &mut
     combine(&mut row[..batch], b_out, wo, x, batch);
 }
 
-/// States per block of [`combine`] and [`combine_transposed`]: sixteen accumulators, two AVX
-/// registers of `f32`, held across the whole weighted sum.
+/// States per block of [`combine`] and [`combine_transposed`]: the accumulators held in
+/// registers across a whole weighted sum. Each state's sum adds its terms in the same order
+/// whatever the block, so the width changes the speed, never the bits. A wide block first
+/// (four AVX-512 or eight AVX registers of `f32`: as many independent additions in flight, so
+/// the sum is not held up by each addition's latency), then narrow ones, then single states.
+const WIDE_BLOCK: usize = 64;
 const BLOCK: usize = 16;
 
 /// `out[j] = bias + sum_c w[c] * x[c * B + j]` for every state `j`: the sum runs in
-/// registers, [`BLOCK`] states at a time, reading each input row once per block.
+/// registers, a block of states at a time, reading each input row once per block.
 #[inline(always)]
 fn combine<T: Real>(out: &mut [T], bias: T, w: &[T], x: &[T], batch: usize) {
-    let full = batch - batch % BLOCK;
-    for j in (0..full).step_by(BLOCK) {
-        let mut acc = [bias; BLOCK];
-        for (c, &wv) in w.iter().enumerate() {
-            let xc = &x[c * batch + j..][..BLOCK];
-            for l in 0..BLOCK {
-                acc[l] = acc[l] + wv * xc[l];
-            }
-        }
-        out[j..j + BLOCK].copy_from_slice(&acc);
+    let mut j = 0;
+    while j + WIDE_BLOCK <= batch {
+        combine_block::<T, WIDE_BLOCK>(out, bias, w, x, (batch, j));
+        j += WIDE_BLOCK;
     }
-    for j in full..batch {
+    while j + BLOCK <= batch {
+        combine_block::<T, BLOCK>(out, bias, w, x, (batch, j));
+        j += BLOCK;
+    }
+    for j in j..batch {
         out[j] = w
             .iter()
             .enumerate()
             .fold(bias, |s, (c, &wv)| s + wv * x[c * batch + j]);
     }
+}
+
+/// [`combine`] for the `N` states from `j`.
+#[inline(always)]
+fn combine_block<T: Real, const N: usize>(
+    out: &mut [T],
+    bias: T,
+    w: &[T],
+    x: &[T],
+    (batch, j): (usize, usize),
+) {
+    let mut acc = [bias; N];
+    for (c, &wv) in w.iter().enumerate() {
+        let xc = &x[c * batch + j..][..N];
+        for l in 0..N {
+            acc[l] = acc[l] + wv * xc[l];
+        }
+    }
+    out[j..j + N].copy_from_slice(&acc);
 }
 
 /// `dx[c * B + j] += sum_r w[r * stride + c] * dh[r * B + j]` for `c < in_width`: the input
@@ -579,26 +644,43 @@ fn combine_transposed<T: Real>(
     (slots, in_width): (usize, usize),
     batch: usize,
 ) {
-    let full = batch - batch % BLOCK;
     for c in 0..in_width {
         let row = &mut dx[c * batch..][..batch];
-        for j in (0..full).step_by(BLOCK) {
-            // A copy, not `array::from_fn`, which is not inlined here and spills the block.
-            let mut acc = [T::ZERO; BLOCK];
-            acc.copy_from_slice(&row[j..j + BLOCK]);
-            for r in 0..slots {
-                let wv = w[r * in_width + c];
-                let d = &dh[r * batch + j..][..BLOCK];
-                for l in 0..BLOCK {
-                    acc[l] = acc[l] + wv * d[l];
-                }
-            }
-            row[j..j + BLOCK].copy_from_slice(&acc);
+        let mut j = 0;
+        while j + WIDE_BLOCK <= batch {
+            transposed_block::<T, WIDE_BLOCK>(row, w, dh, (slots, in_width), (batch, c, j));
+            j += WIDE_BLOCK;
         }
-        for j in full..batch {
+        while j + BLOCK <= batch {
+            transposed_block::<T, BLOCK>(row, w, dh, (slots, in_width), (batch, c, j));
+            j += BLOCK;
+        }
+        for j in j..batch {
             row[j] = (0..slots).fold(row[j], |s, r| s + w[r * in_width + c] * dh[r * batch + j]);
         }
     }
+}
+
+/// [`combine_transposed`] for input `c` and the `N` states from `j`.
+#[inline(always)]
+fn transposed_block<T: Real, const N: usize>(
+    row: &mut [T],
+    w: &[T],
+    dh: &[T],
+    (slots, in_width): (usize, usize),
+    (batch, c, j): (usize, usize, usize),
+) {
+    // A copy, not `array::from_fn`, which is not inlined here and spills the block.
+    let mut acc = [T::ZERO; N];
+    acc.copy_from_slice(&row[j..j + N]);
+    for r in 0..slots {
+        let wv = w[r * in_width + c];
+        let d = &dh[r * batch + j..][..N];
+        for l in 0..N {
+            acc[l] = acc[l] + wv * d[l];
+        }
+    }
+    row[j..j + N].copy_from_slice(&acc);
 }
 
 /// The gradients of one group's weights and biases from `df` (the outputs' gradient) and
@@ -616,9 +698,8 @@ fn backward_group<T: Real>(
     (dx, dh_all): (&mut [T], &mut [T]),
     (dw, db): (&mut [T], &mut [T]),
 ) {
+    dots_with_rows(df, x, batch, &mut dw[p.output_offset..][..p.final_width]);
     for c in 0..p.final_width {
-        let xc = &x[c * batch..][..batch];
-        dw[p.output_offset + c] = dot(df, xc);
         let wv = w[p.output_offset + c];
         for (d, &g) in dx[c * batch..][..batch].iter_mut().zip(df) {
             *d = wv * g;
@@ -647,9 +728,7 @@ fn backward_group<T: Real>(
         for (r, dhr) in dh.chunks_exact(batch).enumerate() {
             db[l.bias_offset + r] = sum(dhr);
             let base = l.weight_offset + r * l.in_width;
-            for c in 0..l.in_width {
-                dw[base + c] = dot(dhr, &xs[c * batch..][..batch]);
-            }
+            dots_with_rows(dhr, xs, batch, &mut dw[base..][..l.in_width]);
         }
         let wl = &w[l.weight_offset..][..l.slots * l.in_width];
         combine_transposed(dxs, wl, dh, (l.slots, l.in_width), batch);
@@ -725,16 +804,17 @@ fn op_grad<T: Real>(op: Op, h: &[T], dout: &[T], dpen: T, dh: &mut [T], batch: u
 }
 
 /// Where the backward pass finds a group's working set.
-enum WorkingSet<'a, T> {
+pub(super) enum WorkingSet<'a, T> {
     /// Kept by the forward pass.
     Kept(&'a [T]),
     /// Not kept: computed again into this buffer.
     Recompute(&'a mut [T]),
 }
 
-/// One group's forward pass (with its outputs into `row`) and backward pass, compiled twice:
-/// for the baseline x86-64 the crate is built for, and with AVX2 (eight `f32` lanes instead of
-/// four), taken when the CPU has it. Both compute the same operations in the same order.
+/// One group's forward pass (with its outputs into `row`) and backward pass, compiled three
+/// times: for the baseline x86-64 the crate is built for, with AVX2 (eight `f32` lanes instead
+/// of four) and with AVX-512 (sixteen), the widest the CPU has taken. All compute the same
+/// operations in the same order, so they give the same bits (tested).
 mod dispatch {
     use super::{Plan, Real, WorkingSet, backward_group, forward_group, output};
 
@@ -742,7 +822,7 @@ mod dispatch {
     type Rows<'a, T> = (&'a mut [T], &'a mut [T]);
 
     #[inline(always)]
-    fn forward_generic<T: Real>(
+    pub(super) fn forward_generic<T: Real>(
         p: &Plan,
         (w, b, x0): Group<'_, T>,
         batch: usize,
@@ -756,7 +836,7 @@ mod dispatch {
     }
 
     #[inline(always)]
-    fn backward_generic<T: Real>(
+    pub(super) fn backward_generic<T: Real>(
         p: &Plan,
         (w, b, x0): Group<'_, T>,
         (df, dpen): (&[T], T),
@@ -777,32 +857,40 @@ mod dispatch {
         backward_group(p, w, df, dpen, batch, (x, h), d_rows, grads);
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn forward_avx2<T: Real>(
-        p: &Plan,
-        group: Group<'_, T>,
-        batch: usize,
-        with_penalty: bool,
-        ws: Rows<'_, T>,
-        row: &mut [T],
-    ) -> T {
-        forward_generic(p, group, batch, with_penalty, ws, row)
-    }
+    /// `$forward` and `$backward`: the generic passes compiled with the instruction set
+    /// `$feature` (the same operations in the same order: the same bits, wider vectors).
+    macro_rules! compiled_for {
+        ($feature:literal, $forward:ident, $backward:ident) => {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = $feature)]
+            pub(super) fn $forward<T: Real>(
+                p: &Plan,
+                group: Group<'_, T>,
+                batch: usize,
+                with_penalty: bool,
+                ws: Rows<'_, T>,
+                row: &mut [T],
+            ) -> T {
+                forward_generic(p, group, batch, with_penalty, ws, row)
+            }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn backward_avx2<T: Real>(
-        p: &Plan,
-        group: Group<'_, T>,
-        df: (&[T], T),
-        batch: usize,
-        ws: WorkingSet<'_, T>,
-        d_rows: Rows<'_, T>,
-        grads: Rows<'_, T>,
-    ) {
-        backward_generic(p, group, df, batch, ws, d_rows, grads)
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = $feature)]
+            pub(super) fn $backward<T: Real>(
+                p: &Plan,
+                group: Group<'_, T>,
+                df: (&[T], T),
+                batch: usize,
+                ws: WorkingSet<'_, T>,
+                d_rows: Rows<'_, T>,
+                grads: Rows<'_, T>,
+            ) {
+                backward_generic(p, group, df, batch, ws, d_rows, grads)
+            }
+        };
     }
+    compiled_for!("avx512f", forward_avx512, backward_avx512);
+    compiled_for!("avx2", forward_avx2, backward_avx2);
 
     pub(super) fn forward<T: Real>(
         p: &Plan,
@@ -812,6 +900,11 @@ mod dispatch {
         ws: Rows<'_, T>,
         row: &mut [T],
     ) -> T {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 (checked on the line above).
+            return unsafe { forward_avx512(p, group, batch, with_penalty, ws, row) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked on the line above).
@@ -831,6 +924,11 @@ mod dispatch {
         d_rows: Rows<'_, T>,
         grads: Rows<'_, T>,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 (checked on the line above).
+            return unsafe { backward_avx512(p, group, df, batch, ws, d_rows, grads) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked on the line above).
@@ -873,6 +971,90 @@ mod tests {
             .map(|_| rng.random_range(-3.0..3.0))
             .collect();
         [w, b, x]
+    }
+
+    /// One group's forward and backward pass with each instruction set the CPU has, against
+    /// the baseline build: the same bits (outputs, penalty, working set, every gradient).
+    #[test]
+    fn every_instruction_set_gives_the_baselines_bits() {
+        use super::{Plan, WorkingSet, dispatch, split_working_set, working_set_len};
+        let arch = SymbolicArch::architecture_b(5);
+        let plan = Plan::new(&arch);
+        // A wide block, a narrow one and a tail of states; in-widths not a multiple of four.
+        let batch = 85;
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let [w, b, x] = case(&arch, (1, 1, batch), 4.0, 9).map(|v| f32s(&v));
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        let df: Vec<f32> = (0..batch).map(|_| rng.random_range(-1.0..1.0)).collect();
+        // Everything one pass writes: (penalty, outputs, working set, dx, dh, dW, db).
+        type Pass = (
+            f32,
+            Vec<f32>,
+            Vec<f32>,
+            Vec<f32>,
+            Vec<f32>,
+            Vec<f32>,
+            Vec<f32>,
+        );
+        let run = |isa: usize| -> Pass {
+            let mut ws = vec![0.0; working_set_len(&plan, batch)];
+            let mut row = vec![0.0; batch + 1];
+            let mut dx = vec![0.0; plan.final_width * batch];
+            let mut dh = vec![0.0; plan.total_slots * batch];
+            let (mut dw, mut db) = (vec![0.0; plan.n_weights], vec![0.0; plan.n_biases]);
+            let group = (&w[..], &b[..], &x[..]);
+            let pen = {
+                let rows = split_working_set(&plan, batch, &mut ws);
+                match isa {
+                    // SAFETY (both): called only when the CPU has the instruction set.
+                    #[cfg(target_arch = "x86_64")]
+                    1 => unsafe {
+                        dispatch::forward_avx2(&plan, group, batch, true, rows, &mut row)
+                    },
+                    #[cfg(target_arch = "x86_64")]
+                    2 => unsafe {
+                        dispatch::forward_avx512(&plan, group, batch, true, rows, &mut row)
+                    },
+                    _ => dispatch::forward_generic(&plan, group, batch, true, rows, &mut row),
+                }
+            };
+            let d = (&df[..], 0.5);
+            let kept = WorkingSet::Kept(&ws);
+            let (rows, grads) = ((&mut dx[..], &mut dh[..]), (&mut dw[..], &mut db[..]));
+            match isa {
+                #[cfg(target_arch = "x86_64")]
+                1 => unsafe { dispatch::backward_avx2(&plan, group, d, batch, kept, rows, grads) },
+                #[cfg(target_arch = "x86_64")]
+                2 => unsafe {
+                    dispatch::backward_avx512(&plan, group, d, batch, kept, rows, grads)
+                },
+                _ => dispatch::backward_generic(&plan, group, d, batch, kept, rows, grads),
+            }
+            (pen, row, ws, dx, dh, dw, db)
+        };
+        let bits = |p: &Pass| {
+            let all = [&p.1, &p.2, &p.3, &p.4, &p.5, &p.6];
+            let mut v = vec![p.0.to_bits()];
+            v.extend(all.iter().flat_map(|s| s.iter().map(|x| x.to_bits())));
+            v
+        };
+        let baseline = run(0);
+        assert!(baseline.5.iter().any(|&g| g != 0.0), "no weight gradient");
+        let mut tried = 0;
+        #[cfg(target_arch = "x86_64")]
+        for (isa, has) in [
+            (1, std::arch::is_x86_feature_detected!("avx2")),
+            (2, std::arch::is_x86_feature_detected!("avx512f")),
+        ] {
+            if has {
+                assert!(
+                    bits(&run(isa)) == bits(&baseline),
+                    "instruction set {isa} differs"
+                );
+                tried += 1;
+            }
+        }
+        eprintln!("compared {tried} instruction set(s) with the baseline build");
     }
 
     /// A tensor's elements as `f64`, in order.
@@ -968,8 +1150,8 @@ mod tests {
     /// differs by much more. f32 is checked at 0.25, away from the values where a rounding
     /// moves a division's denominator across its 0.01 threshold.
     fn fused_matches_autograd(arch: SymbolicArch, dtype: DType, scale: f64, tol: f64) {
-        // 2 samples x 3 tasks x 2 actions, 37 states: two blocks of 16 and a tail.
-        let (sets, inner, batch) = (3, 2, 37);
+        // 2 samples x 3 tasks x 2 actions, 85 states: a wide block of 64, a block of 16 and a tail.
+        let (sets, inner, batch) = (3, 2, 85);
         let g = 2 * sets * inner;
         let data = case(&arch, (g, sets, batch), scale, 4);
         let fused = SymbolicNet::new(&arch);
@@ -1012,7 +1194,7 @@ mod tests {
             (SymbolicArch::architecture_a(4), DType::F64),
             (SymbolicArch::architecture_b(5), DType::F32),
         ] {
-            let (sets, inner, batch) = (3, 2, 37);
+            let (sets, inner, batch) = (3, 2, 85);
             let g = 2 * sets * inner;
             let data = case(&arch, (g, sets, batch), 4.0, 6);
             let dev = Device::Cpu;
