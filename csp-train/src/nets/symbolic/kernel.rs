@@ -363,29 +363,11 @@ impl SymbolicOp {
 /// them in one SIMD register (a single running sum cannot be reordered, so it would not).
 const LANES: usize = 8;
 
-/// `sum_i a[i] * b[i]`, in [`LANES`] partial sums.
-#[inline(always)]
-fn dot<T: Real>(a: &[T], b: &[T]) -> T {
-    let mut acc = [T::ZERO; LANES];
-    let (ac, bc) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let tail = ac
-        .remainder()
-        .iter()
-        .zip(bc.remainder())
-        .fold(T::ZERO, |s, (&x, &y)| s + x * y);
-    for (x, y) in ac.zip(bc) {
-        for l in 0..LANES {
-            acc[l] = acc[l] + x[l] * y[l];
-        }
-    }
-    acc.iter().fold(tail, |s, &v| s + v)
-}
-
 /// Dot products computed together in [`dots_with_rows`]: as many independent sums in flight.
 const DOTS: usize = 4;
 
-/// `out[c] = dot(a, rows[c * B..][..B])` for every `c < out.len()`, [`DOTS`] rows at a time,
-/// each summed exactly as [`dot`] sums it (the same bits, without one sum waiting on the last).
+/// `out[c] = sum_i a[i] * rows[c * B + i]` for every `c < out.len()`, [`DOTS`] rows at a time
+/// (each summed as it would be alone, without one sum waiting on the last).
 #[inline(always)]
 fn dots_with_rows<T: Real>(a: &[T], rows: &[T], batch: usize, out: &mut [T]) {
     let row = |c: usize| &rows[c * batch..][..batch];
@@ -395,11 +377,12 @@ fn dots_with_rows<T: Real>(a: &[T], rows: &[T], batch: usize, out: &mut [T]) {
         out[c..c + DOTS].copy_from_slice(&d);
     }
     for (c, o) in out.iter_mut().enumerate().skip(full) {
-        *o = dot(a, row(c));
+        *o = dots(a, [row(c)])[0];
     }
 }
 
-/// [`dot`] of `a` with each of `b`, in the same order of additions.
+/// `sum_i a[i] * b_k[i]` for each `b_k` of `b`, in [`LANES`] partial sums: the order of the
+/// additions does not depend on `N`.
 #[inline(always)]
 fn dots<T: Real, const N: usize>(a: &[T], b: [&[T]; N]) -> [T; N] {
     let n = a.len();
