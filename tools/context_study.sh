@@ -20,6 +20,8 @@
 #             appendix's table and the default say 1.0), z not detached
 #   mlp-lowkl PEARL's neural actor with the KL weight 0.1, z detached for it (its published
 #             form; `mlp-lowkl-5x` is `--setting cpu-long --policy mlp`)
+#   lowkl-ep2 lowkl with every training context drawn from two episodes of the encoder buffer
+#             (--context-episodes 2), as narrow as the evaluation protocol's two trajectories
 #   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
 #             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
 #             `lowkl-5x`, the same as `--setting cpu-long`; `encoder-10x`)
@@ -43,7 +45,8 @@ flags() {
         mlp) echo "--policy mlp" ;;
         lowkl) echo "--actor-z-grad true --kl-weight 0.1" ;;
         mlp-lowkl) echo "--policy mlp --kl-weight 0.1" ;;
-        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl, mlp-lowkl)" >&2; exit 2 ;;
+        lowkl-ep2) echo "--actor-z-grad true --kl-weight 0.1 --context-episodes 2" ;;
+        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl, mlp-lowkl, lowkl-ep2)" >&2; exit 2 ;;
     esac
 }
 

@@ -89,7 +89,7 @@ fn bench_steps(
             &buffers,
             cfg.meta_batch,
             cfg.batch_size,
-            cfg.context_size,
+            cfg.context_draw(),
             layout,
             &mut rng,
             &dev,
@@ -282,7 +282,7 @@ fn collection_speed(family: &str) -> Result<f64> {
             2000,
             ZSource::Prior,
             true,
-            100,
+            cfg.context_draw(),
             None,
             &mut rng,
         )?;
@@ -295,7 +295,7 @@ fn collection_speed(family: &str) -> Result<f64> {
             2000,
             ZSource::Posterior,
             false,
-            100,
+            cfg.context_draw(),
             None,
             &mut rng,
         )?;

@@ -13,6 +13,7 @@
 //! Each field is declared once in the `config!` invocation below; the macro generates the full
 //! struct, the all-optional overrides struct (clap flags and file contents) and the merge.
 
+use crate::rollout::replay::ContextDraw;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use csp_runtime::SymbolicArch;
@@ -178,6 +179,13 @@ config! {
     batch_size: usize,
     /// Context transitions per task for the encoder.
     context_size: usize,
+    /// Episodes of a task's encoder buffer each training context is drawn from (its
+    /// `context_size` transitions uniform over their union); 0, the default: the whole buffer
+    /// (PEARL's). The evaluation protocol's context is every transition of
+    /// `eval_prior_trajectories` episodes, so 2 trains the encoder on contexts as narrow as
+    /// those it is tested on. Saved configurations without the field read 0.
+    #[serde(default)]
+    context_episodes: usize,
     /// Capacity of each task's replay buffer (oldest transitions are overwritten).
     replay_capacity: usize,
     /// Discount factor.
@@ -341,6 +349,7 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         meta_batch: p.meta_batch,
         batch_size: 256,
         context_size: 100,
+        context_episodes: 0,
         replay_capacity: 1_000_000,
         discount: 0.99,
         reward_scale: 5.0,
@@ -595,6 +604,14 @@ impl TrainConfig {
             )
         })?;
         Ok(Some(t))
+    }
+
+    /// How a training context is drawn from a task's encoder buffer.
+    pub fn context_draw(&self) -> ContextDraw {
+        ContextDraw {
+            size: self.context_size,
+            episodes: self.context_episodes,
+        }
     }
 
     /// The latent dimension actually used (0 in single-task mode).

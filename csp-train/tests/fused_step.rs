@@ -69,7 +69,7 @@ fn one_step(
             &buffers,
             cfg.meta_batch,
             cfg.batch_size,
-            cfg.context_size,
+            cfg.context_draw(),
             layout,
             &mut rng,
             &dev,

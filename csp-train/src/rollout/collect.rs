@@ -4,12 +4,12 @@
 //! `collect` runs whole episodes until at least the requested number of transitions is stored
 //! (as PEARL, the last episode is not cut). With z from the prior, z is resampled for every
 //! episode; with z from the posterior, the posterior is re-inferred before every episode from
-//! `context_size` transitions of the task's encoder buffer.
+//! a context drawn from the task's encoder buffer (`ContextDraw`).
 
 use crate::nets::encoder::ContextLayout;
 use crate::nets::host::{ActMode, RolloutPolicy};
 use crate::nets::policy::PolicyNets;
-use crate::rollout::replay::{Batch, ReplayBuffer, Step};
+use crate::rollout::replay::{Batch, ContextDraw, ReplayBuffer, Step};
 use anyhow::Result;
 use csp_envs::Env;
 use rand::{Rng, RngCore};
@@ -127,15 +127,15 @@ pub fn prior_z(latent: usize, rng: &mut ChaCha8Rng) -> Vec<f32> {
         .collect()
 }
 
-/// `rows` context rows sampled from `buf`, flattened (`rows x layout.width()`).
+/// A context drawn from `buf` as `draw` says, flattened (`draw.size x layout.width()`).
 pub fn sample_context(
     buf: &ReplayBuffer,
-    rows: usize,
+    draw: ContextDraw,
     layout: ContextLayout,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<f32>> {
     let mut b = Batch::default();
-    buf.sample_into(rows, rng, &mut b)?;
+    buf.sample_context_into(draw, rng, &mut b)?;
     Ok(context_rows(&b, layout))
 }
 
@@ -175,7 +175,7 @@ pub fn collect(
     steps: usize,
     source: ZSource,
     to_encoder: bool,
-    context_size: usize,
+    context: ContextDraw,
     oracle_z: Option<&[f32]>,
     rng: &mut ChaCha8Rng,
 ) -> Result<Collected> {
@@ -189,7 +189,7 @@ pub fn collect(
                 if buffers.enc[task].is_empty() {
                     Some(prior_z(model.latent_dim, rng))
                 } else {
-                    let rows = sample_context(&buffers.enc[task], context_size, enc.layout(), rng)?;
+                    let rows = sample_context(&buffers.enc[task], context, enc.layout(), rng)?;
                     let (mean, var) = model.posterior(&rows)?;
                     Some(
                         mean.iter()

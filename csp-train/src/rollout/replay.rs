@@ -20,6 +20,22 @@ pub struct Step<'a> {
     pub truncated: bool,
 }
 
+/// How a task's context is drawn from its encoder buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ContextDraw {
+    /// Transitions per context.
+    pub size: usize,
+    /// Episodes the transitions come from; 0: the whole buffer.
+    pub episodes: usize,
+}
+
+impl ContextDraw {
+    /// `size` transitions from anywhere in the buffer (PEARL's context).
+    pub fn whole_buffer(size: usize) -> Self {
+        Self { size, episodes: 0 }
+    }
+}
+
 /// A ring buffer of transitions of one task.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReplayBuffer {
@@ -111,6 +127,62 @@ impl ReplayBuffer {
         }
         out.rows += count;
         Ok(())
+    }
+
+    /// Appends `draw.size` transitions of the buffer to `out` as a task's context: uniform over
+    /// the whole buffer when `draw.episodes` is 0 (PEARL's, the same draws as
+    /// [`ReplayBuffer::sample_into`]), else uniform over the union of `draw.episodes` of its
+    /// episodes, chosen uniformly without replacement (all of them when it holds fewer).
+    pub fn sample_context_into(
+        &self,
+        draw: ContextDraw,
+        rng: &mut ChaCha8Rng,
+        out: &mut Batch,
+    ) -> Result<()> {
+        if draw.episodes == 0 {
+            return self.sample_into(draw.size, rng, out);
+        }
+        if self.len == 0 {
+            bail!("sampling from an empty replay buffer");
+        }
+        let episodes = self.episodes();
+        let chosen: Vec<&std::ops::Range<usize>> =
+            rand::seq::index::sample(rng, episodes.len(), draw.episodes.min(episodes.len()))
+                .into_iter()
+                .map(|k| &episodes[k])
+                .collect();
+        let total: usize = chosen.iter().map(|e| e.len()).sum();
+        for _ in 0..draw.size {
+            let mut k = rng.random_range(0..total);
+            for e in &chosen {
+                if k < e.len() {
+                    self.push_row(e.start + k, out);
+                    break;
+                }
+                k -= e.len();
+            }
+        }
+        out.rows += draw.size;
+        Ok(())
+    }
+
+    /// The stored episodes as index ranges: each ends at a terminal or truncated transition,
+    /// the newest at the newest transition. (A ring that has wrapped splits the episode that
+    /// crosses the end of its storage in two; an encoder buffer, cleared at every collection,
+    /// never wraps.)
+    pub fn episodes(&self) -> Vec<std::ops::Range<usize>> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        for i in 0..self.len {
+            if self.terminated[i] != 0.0 || self.truncated[i] != 0.0 || i + 1 == self.next {
+                out.push(start..i + 1);
+                start = i + 1;
+            }
+        }
+        if start < self.len {
+            out.push(start..self.len);
+        }
+        out
     }
 
     /// Appends stored transition `i` to `out`'s columns.
@@ -216,6 +288,84 @@ mod tests {
 
     fn step(v: f32, term: bool) -> (Vec<f32>, Vec<f32>, Vec<f32>, bool) {
         (vec![v, v], vec![v], vec![v + 1.0, v + 1.0], term)
+    }
+
+    /// A buffer of episodes of lengths `lens`, each transition's reward its episode's index.
+    fn episodes_of(lens: &[usize]) -> ReplayBuffer {
+        let mut b = ReplayBuffer::new(2, 1, 100);
+        for (e, &n) in lens.iter().enumerate() {
+            for k in 0..n {
+                let (o, a, nx, _) = step(k as f32, false);
+                b.push(&Step {
+                    obs: &o,
+                    action: &a,
+                    reward: e as f32,
+                    next_obs: &nx,
+                    terminated: k + 1 == n && e % 2 == 0,
+                    truncated: k + 1 == n && e % 2 == 1,
+                });
+            }
+        }
+        b
+    }
+
+    #[test]
+    fn episodes_end_at_terminals_and_truncations() {
+        let b = episodes_of(&[3, 1, 4]);
+        assert_eq!(b.episodes(), vec![0..3, 3..4, 4..8]);
+        // A collection cut mid-episode leaves an open last episode.
+        let mut c = episodes_of(&[2]);
+        let (o, a, n, _) = step(9.0, false);
+        c.push(&Step {
+            obs: &o,
+            action: &a,
+            reward: 9.0,
+            next_obs: &n,
+            terminated: false,
+            truncated: false,
+        });
+        assert_eq!(c.episodes(), vec![0..2, 2..3]);
+    }
+
+    #[test]
+    fn a_context_of_k_episodes_comes_from_k_episodes_only() {
+        let b = episodes_of(&[5, 5, 5, 5, 5, 5]);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut seen_sets = std::collections::BTreeSet::new();
+        for _ in 0..50 {
+            let mut out = Batch::default();
+            let draw = ContextDraw {
+                size: 40,
+                episodes: 2,
+            };
+            b.sample_context_into(draw, &mut rng, &mut out).unwrap();
+            assert_eq!(out.rows, 40);
+            let set: std::collections::BTreeSet<u32> =
+                out.rewards.iter().map(|&r| r as u32).collect();
+            assert_eq!(set.len(), 2, "40 draws from two episodes of 5 cover both");
+            seen_sets.insert(set.into_iter().collect::<Vec<_>>());
+        }
+        assert!(seen_sets.len() > 5, "the episodes are chosen at random");
+        // Asking for more episodes than stored takes them all.
+        let mut out = Batch::default();
+        let draw = ContextDraw {
+            size: 200,
+            episodes: 9,
+        };
+        b.sample_context_into(draw, &mut rng, &mut out).unwrap();
+        let set: std::collections::BTreeSet<u32> = out.rewards.iter().map(|&r| r as u32).collect();
+        assert_eq!(set.len(), 6);
+    }
+
+    #[test]
+    fn a_whole_buffer_context_draws_as_uniform_sampling_does() {
+        let b = episodes_of(&[5, 7, 3]);
+        let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(8), ChaCha8Rng::seed_from_u64(8));
+        let (mut a, mut c) = (Batch::default(), Batch::default());
+        b.sample_into(30, &mut r1, &mut a).unwrap();
+        b.sample_context_into(ContextDraw::whole_buffer(30), &mut r2, &mut c)
+            .unwrap();
+        assert_eq!(a, c);
     }
 
     #[test]

@@ -420,7 +420,7 @@ impl Trainer {
             steps,
             source,
             to_encoder,
-            self.cfg.context_size,
+            self.cfg.context_draw(),
             oracle_z.as_deref(),
             &mut self.rng_collect,
         )
@@ -606,7 +606,7 @@ impl Trainer {
             for _ in 0..CONTEXT_DRAWS {
                 let rows = crate::rollout::collect::sample_context(
                     buf,
-                    self.cfg.context_size,
+                    self.cfg.context_draw(),
                     enc.layout(),
                     &mut rng,
                 )?;
@@ -666,7 +666,7 @@ impl Trainer {
             &self.buffers,
             self.cfg.meta_batch,
             self.cfg.batch_size,
-            self.cfg.context_size,
+            self.cfg.context_draw(),
             layout,
             &mut self.rng_sample,
             &self.device,

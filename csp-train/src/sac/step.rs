@@ -59,12 +59,12 @@ pub struct StepBatch {
 impl StepBatch {
     /// Samples a meta-batch from `buffers` with `rng`: `meta_batch` task indices (uniform,
     /// with replacement, as PEARL), `batch_size` transitions of each task's RL buffer and, when
-    /// the model has an encoder (`layout`), `context_size` transitions of its encoder buffer.
+    /// the model has an encoder (`layout`), a context drawn from its encoder buffer (`context`).
     pub fn sample(
         buffers: &crate::rollout::collect::TaskBuffers,
         meta_batch: usize,
         batch_size: usize,
-        context_size: usize,
+        context: crate::rollout::replay::ContextDraw,
         layout: Option<crate::nets::encoder::ContextLayout>,
         rng: &mut rand_chacha::ChaCha8Rng,
         device: &candle_core::Device,
@@ -81,14 +81,14 @@ impl StepBatch {
             buffers.rl[i].sample_into(b, rng, &mut batch)?;
             if let Some(layout) = layout {
                 let mut cb = crate::rollout::replay::Batch::default();
-                buffers.enc[i].sample_into(context_size, rng, &mut cb)?;
+                buffers.enc[i].sample_context_into(context, rng, &mut cb)?;
                 ctx.extend(crate::rollout::collect::context_rows(&cb, layout));
             }
         }
         let n = batch.obs.len() / (t * b);
         let a = batch.actions.len() / (t * b);
         let context = match layout {
-            Some(l) => Some(Tensor::from_vec(ctx, (t, context_size, l.width()), device)?),
+            Some(l) => Some(Tensor::from_vec(ctx, (t, context.size, l.width()), device)?),
             None => None,
         };
         Ok(StepBatch {
