@@ -13,7 +13,6 @@
 //! Each field is declared once in the `config!` invocation below; the macro generates the full
 //! struct, the all-optional overrides struct (clap flags and file contents) and the merge.
 
-use crate::rollout::replay::ContextDraw;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use csp_runtime::SymbolicArch;
@@ -54,6 +53,23 @@ pub const CPU_LONG_STEPS_FACTOR: usize = 5;
 /// lander (4 seeds) and Half-Cheetah-vel (2 seeds) with the same context gain (csp-train's
 /// README, "The study").
 pub const CPU_LONG_KL_WEIGHT: f64 = 0.1;
+
+/// How a task's training context is drawn from its encoder buffer (the replay buffer's
+/// `sample_context_into`); [`TrainConfig::context_draw`] is the run's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ContextDraw {
+    /// Transitions per context.
+    pub size: usize,
+    /// Episodes the transitions come from; 0: the whole buffer.
+    pub episodes: usize,
+}
+
+impl ContextDraw {
+    /// `size` transitions from anywhere in the buffer (PEARL's context).
+    pub fn whole_buffer(size: usize) -> Self {
+        Self { size, episodes: 0 }
+    }
+}
 
 /// Which actor is trained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]

@@ -6,10 +6,11 @@
 //! episode; with z from the posterior, the posterior is re-inferred before every episode from
 //! a context drawn from the task's encoder buffer (`ContextDraw`).
 
+use crate::config::ContextDraw;
 use crate::nets::encoder::ContextLayout;
 use crate::nets::host::{ActMode, RolloutPolicy};
 use crate::nets::policy::PolicyNets;
-use crate::rollout::replay::{Batch, ContextDraw, ReplayBuffer, Step};
+use crate::rollout::replay::{Batch, ReplayBuffer, Step};
 use anyhow::Result;
 use csp_envs::Env;
 use rand::{Rng, RngCore};

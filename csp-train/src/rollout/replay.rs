@@ -4,6 +4,7 @@
 //! (only `terminated` stops bootstrapping; a horizon cut is not a terminal). Sampling is
 //! uniform with replacement, as PEARL's `random_batch`, from the caller's seeded RNG.
 
+use crate::config::ContextDraw;
 use crate::nets::params::HostTensors;
 use anyhow::{Result, bail};
 use rand::Rng;
@@ -18,22 +19,6 @@ pub struct Step<'a> {
     pub next_obs: &'a [f32],
     pub terminated: bool,
     pub truncated: bool,
-}
-
-/// How a task's context is drawn from its encoder buffer.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ContextDraw {
-    /// Transitions per context.
-    pub size: usize,
-    /// Episodes the transitions come from; 0: the whole buffer.
-    pub episodes: usize,
-}
-
-impl ContextDraw {
-    /// `size` transitions from anywhere in the buffer (PEARL's context).
-    pub fn whole_buffer(size: usize) -> Self {
-        Self { size, episodes: 0 }
-    }
 }
 
 /// A ring buffer of transitions of one task.

@@ -64,7 +64,7 @@ impl StepBatch {
         buffers: &crate::rollout::collect::TaskBuffers,
         meta_batch: usize,
         batch_size: usize,
-        context: crate::rollout::replay::ContextDraw,
+        context: crate::config::ContextDraw,
         layout: Option<crate::nets::encoder::ContextLayout>,
         rng: &mut rand_chacha::ChaCha8Rng,
         device: &candle_core::Device,
