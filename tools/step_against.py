@@ -33,14 +33,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-FAMILIES = [
-    "cartpole-fl-ood",
-    "lunarlander-params",
-    "hopper-params",
-    "walker2d-params",
-    "invdoublependulum-params",
-    "cheetah-vel-ood",
-]
 # What this checkout runs in each round, in turn. The first does the older step's work.
 VARIANTS = [("same work", ["--actor-z-grad", "false"]), ("default", [])]
 
@@ -96,15 +88,27 @@ def step_ms(rows):
     return statistics.median(float(r["ms_per_grad_step"]) for r in rows[1:])
 
 
+def git_names(rev, folder):
+    """The names in `folder` at commit `rev` (none when it has no such folder)."""
+    listing = subprocess.run(["git", "ls-tree", "--name-only", f"{rev}:{folder}"], cwd=ROOT,
+                             capture_output=True, text=True)
+    return listing.stdout.split()
+
+
+def recorded_families(rev):
+    """The families with CSP run records at the CPU setting in REV's results/runs."""
+    families = [f for f in git_names(rev, "results/runs") if git_names(rev, f"results/runs/{f}/cpu/symbolic")]
+    if not families:
+        sys.exit(f"{rev} has no CSP run records under results/runs/*/cpu/symbolic; name --families")
+    return families
+
+
 def record_ms(rev, family):
     """REV's committed CSP run records: seed 0's mean ms_per_grad_step (the figure a target
     quoted) and the range of the seeds' medians."""
     base = f"results/runs/{family}/cpu/symbolic"
-    listing = subprocess.run(
-        ["git", "ls-tree", "--name-only", f"{rev}:{base}"], cwd=ROOT, capture_output=True, text=True
-    )
     seed0, medians = None, []
-    for seed in listing.stdout.split():
+    for seed in git_names(rev, base):
         text = subprocess.run(
             ["git", "show", f"{rev}:{base}/{seed}/metrics.csv"], cwd=ROOT, capture_output=True, text=True
         ).stdout
@@ -122,7 +126,7 @@ def record_ms(rev, family):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("rev", help="the older commit (e.g. the one whose run records set a target)")
-    ap.add_argument("--families", nargs="+", default=FAMILIES)
+    ap.add_argument("--families", nargs="+", help="default: every family with CSP run records at REV")
     ap.add_argument("--rounds", type=int, default=2, help="rounds per family (alternating variants)")
     ap.add_argument("--iterations", type=int, default=4, help="iterations per round")
     ap.add_argument("--full-run", action="store_true", help="whole CPU-setting runs, wall-clock")
@@ -132,6 +136,8 @@ def main():
     args = ap.parse_args()
     args.out = args.out.resolve()
     args.out.mkdir(parents=True, exist_ok=True)
+    if not args.families:
+        args.families = recorded_families(args.rev)
     saved = args.out / f"step-against-{args.rev}.json"
     if args.table_only:
         results = json.loads(saved.read_text())

@@ -64,13 +64,6 @@ pub struct ContextDraw {
     pub episodes: usize,
 }
 
-impl ContextDraw {
-    /// `size` transitions from anywhere in the buffer (PEARL's context).
-    pub fn whole_buffer(size: usize) -> Self {
-        Self { size, episodes: 0 }
-    }
-}
-
 /// Which actor is trained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "lowercase")]

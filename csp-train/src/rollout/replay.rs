@@ -348,8 +348,11 @@ mod tests {
         let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(8), ChaCha8Rng::seed_from_u64(8));
         let (mut a, mut c) = (Batch::default(), Batch::default());
         b.sample_into(30, &mut r1, &mut a).unwrap();
-        b.sample_context_into(ContextDraw::whole_buffer(30), &mut r2, &mut c)
-            .unwrap();
+        let whole = ContextDraw {
+            size: 30,
+            episodes: 0,
+        };
+        b.sample_context_into(whole, &mut r2, &mut c).unwrap();
         assert_eq!(a, c);
     }
 
