@@ -22,6 +22,13 @@
 #             form; `mlp-lowkl-5x` is `--setting cpu-long --policy mlp`)
 #   lowkl-ep2 lowkl with every training context drawn from two episodes of the encoder buffer
 #             (--context-episodes 2), as narrow as the evaluation protocol's two trajectories
+#   delta     zgrad with the context's next state replaced by its standardised change
+#             (--context-delta)
+#   lowkl-delta lowkl with the context's next state replaced by its standardised change
+#             (--context-delta): how gravity or a mass shows in one step, at the scale of one
+#             input rather than a few hundredths of it
+#   lowkl-mean lowkl with the encoder's factors mean-pooled instead of multiplied
+#             (--context-aggregate mean): every transition weighted alike
 #   <v>-<N>x  any variant above with N times the gradient steps per iteration (the longer
 #             budgets, for families the CPU setting leaves short of learning: `zgrad-5x`,
 #             `lowkl-5x`, the same as `--setting cpu-long`; `encoder-10x`)
@@ -46,7 +53,10 @@ flags() {
         lowkl) echo "--actor-z-grad true --kl-weight 0.1" ;;
         mlp-lowkl) echo "--policy mlp --kl-weight 0.1" ;;
         lowkl-ep2) echo "--actor-z-grad true --kl-weight 0.1 --context-episodes 2" ;;
-        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl, mlp-lowkl, lowkl-ep2)" >&2; exit 2 ;;
+        delta) echo "--actor-z-grad true --context-delta" ;;
+        lowkl-mean) echo "--actor-z-grad true --kl-weight 0.1 --context-aggregate mean" ;;
+        lowkl-delta) echo "--actor-z-grad true --kl-weight 0.1 --context-delta" ;;
+        *) echo "unknown variant $1 (encoder, oracle, zgrad, mlp, lowkl, mlp-lowkl, lowkl-ep2, delta, lowkl-delta, lowkl-mean)" >&2; exit 2 ;;
     esac
 }
 

@@ -97,6 +97,20 @@ pub enum ContextSource {
     Oracle,
 }
 
+/// How the encoder turns the factors of a context's transitions into one posterior.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ContextAggregate {
+    /// PEARL's product of the per-transition Gaussian factors: the posterior sharpens with
+    /// every transition, and the most confident transitions set its mean.
+    #[default]
+    Product,
+    /// Mean pooling: the factors' means and pre-softplus variances averaged over the
+    /// context, every transition weighted alike, the variance learned rather than shrinking
+    /// with the context's length.
+    Mean,
+}
+
 /// The symbolic network's operator layers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -225,6 +239,12 @@ config! {
     #[arg(value_enum)]
     #[serde(default)]
     context: ContextSource,
+    /// How the encoder combines a context's transitions: `product` (PEARL's product of
+    /// Gaussian factors) or `mean` (mean pooling). Saved configurations without the field
+    /// read `product`.
+    #[arg(value_enum)]
+    #[serde(default)]
+    context_aggregate: ContextAggregate,
     /// Whether the actor loss also trains the encoder through z (z not detached for the
     /// generator, selector and std network). Default: on for CSP with an encoder at the CPU
     /// settings, where the context study measured it to make the context choose the formula;
@@ -237,6 +257,16 @@ config! {
     /// Whether the context includes the next observation.
     #[arg(num_args = 0..=1, default_missing_value = "true")]
     context_next_obs: bool,
+    /// Whether the context row carries the change of state `s' - s` in place of `s'`, each
+    /// dimension standardised by its mean and spread over the initial collection (fixed from
+    /// then on and saved with the model). Gravity or a mass shows in how the state changes
+    /// from one step to the next, a few hundredths of the state's own scale: raw, the encoder
+    /// would have to learn to subtract two inputs to that precision. Needs
+    /// `context_next_obs` and `initial_steps > 0`. Saved configurations without the field
+    /// read `false`.
+    #[arg(num_args = 0..=1, default_missing_value = "true")]
+    #[serde(default)]
+    context_delta: bool,
     /// Symbolic architecture: `a` or `b`.
     #[arg(value_enum)]
     architecture: ArchKind,
@@ -371,8 +401,10 @@ pub fn family_defaults(family: &str, setting: Setting) -> Result<TrainConfig> {
         latent_dim: 5,
         kl_weight: 1.0,
         context: ContextSource::Encoder,
+        context_aggregate: ContextAggregate::Product,
         actor_z_grad: false,
         context_next_obs: family != "cheetah-vel-ood",
+        context_delta: false,
         architecture: if family == "cheetah-vel-ood" {
             ArchKind::B
         } else {
@@ -532,6 +564,16 @@ impl TrainConfig {
         if self.single_task && self.context == ContextSource::Oracle {
             bail!(
                 "config: `context = \"oracle\"` needs tasks to tell apart; single-task mode has one"
+            );
+        }
+        if self.context_delta && !self.context_next_obs {
+            bail!(
+                "config field `context_delta` replaces the next observation by its change: it needs `context_next_obs = true`"
+            );
+        }
+        if self.context_delta && self.initial_steps == 0 {
+            bail!(
+                "config field `context_delta` standardises the change of state over the initial collection: it needs `initial_steps` of at least 1"
             );
         }
         if !self.single_task && self.latent_dim == 0 {

@@ -285,6 +285,36 @@ fn smoke_cartpole_symbolic_then_export_contract() {
 }
 
 #[test]
+fn a_context_delta_model_carries_its_standardisation_to_export() {
+    let mut c = cartpole_tiny();
+    c.context_delta = true;
+    let t = smoke(c);
+    let scale = t.learner.ps.get("encoder_input.scale").unwrap();
+    let scale = scale.as_tensor().to_vec1::<f32>().unwrap();
+    assert!(
+        scale[scale.len() - 4..].iter().all(|&s| s > 1.0),
+        "{scale:?}"
+    );
+    // The exported model infers the trainer's z from the same context.
+    let m = CspModel::load(t.run_dir(), &candle_core::Device::Cpu).unwrap();
+    let ctx = csp_train::collect_context(&m, &m.test_tasks()[0], 2).unwrap();
+    let rows = t.learner.policy.transition_rows(&ctx.transitions);
+    let want = t.learner.policy.posterior(&rows).unwrap().0;
+    assert_eq!(m.posterior_mean(&ctx.transitions).unwrap(), want);
+    std::fs::remove_dir_all(t.run_dir()).unwrap();
+    // Without the next observation there is no change of state to carry.
+    let mut c = cartpole_tiny();
+    c.context_delta = true;
+    c.context_next_obs = false;
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("context_next_obs")
+    );
+}
+
+#[test]
 fn smoke_cartpole_mlp_and_single_task() {
     let mut c = cartpole_tiny();
     c.policy = PolicyKind::Mlp;

@@ -7,6 +7,7 @@
 
 use crate::checkpoint::{ModelFile, read_model};
 use crate::config::{PolicyKind, Setting, TrainConfig, family_defaults};
+use crate::nets::encoder::INPUT_NORM_PREFIX;
 use crate::nets::params::ParamStore;
 use crate::nets::policy::PolicyNets;
 use crate::rollout::evaluate::Protocol;
@@ -52,6 +53,7 @@ impl TrainedPolicy {
         )?;
         let origin = f.path.display().to_string();
         ps.load_prefix(&f.tensors, "encoder.", &origin)?;
+        ps.load_prefix(&f.tensors, INPUT_NORM_PREFIX, &origin)?;
         ps.load_prefix(&f.tensors, "actor.", &origin)?;
         Ok(Self {
             config: f.config,

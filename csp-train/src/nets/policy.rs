@@ -55,15 +55,12 @@ impl PolicyNets {
                 obs_dim: n,
                 action_dim: a,
                 use_next_obs: cfg.context_next_obs,
+                delta: cfg.context_delta,
             };
-            Some(Encoder::new(
-                ps,
-                "encoder",
-                layout,
-                &cfg.encoder_hidden,
-                latent,
-                rng,
-            )?)
+            Some(
+                Encoder::new(ps, "encoder", layout, &cfg.encoder_hidden, latent, rng)?
+                    .with_aggregate(cfg.context_aggregate),
+            )
         } else {
             None
         };

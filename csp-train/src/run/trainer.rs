@@ -20,7 +20,7 @@ use crate::checkpoint::{self, BestModel, CheckpointData, RngState, RunState};
 use crate::config::{TrainConfig, family_defaults};
 use crate::nets::noise::Noise;
 use crate::nets::params::HostTensors;
-use crate::rollout::collect::{Collected, TaskBuffers, ZSource, collect};
+use crate::rollout::collect::{Collected, TaskBuffers, ZSource, collect, context_rows};
 use crate::rollout::evaluate::{EvalSummary, Protocol, evaluate_tasks};
 use crate::run::metrics::{Metrics, Row};
 use crate::sac::learner::Learner;
@@ -426,6 +426,20 @@ impl Trainer {
         )
     }
 
+    /// Fixes the encoder's change-of-state standardisation from every transition of the
+    /// initial collection (before any posterior is inferred; a no-op without
+    /// `context_delta`).
+    fn fit_delta_norm(&self) -> Result<()> {
+        let Some(enc) = &self.learner.policy.encoder else {
+            return Ok(());
+        };
+        let mut rows = Vec::new();
+        for buf in &self.buffers.enc {
+            rows.extend(context_rows(&buf.all(), enc.layout()));
+        }
+        enc.fit_delta_norm(&rows)
+    }
+
     /// One full iteration; returns its metrics row.
     fn iterate(&mut self, pb: &ProgressBar) -> Result<Row> {
         let it = self.state.iteration;
@@ -451,6 +465,7 @@ impl Trainer {
                 let c = self.collect_task(task, self.cfg.initial_steps, ZSource::Prior, true)?;
                 add(c, &mut collected);
             }
+            self.fit_delta_norm()?;
         }
         let refresh = if self.cfg.single_task {
             1
