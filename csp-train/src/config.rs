@@ -240,8 +240,8 @@ config! {
     #[serde(default)]
     context: ContextSource,
     /// How the encoder combines a context's transitions: `product` (PEARL's product of
-    /// Gaussian factors) or `mean` (mean pooling). Saved configurations without the field
-    /// read `product`.
+    /// Gaussian factors) or `mean` (mean pooling; on lunar lander it lowered the return and
+    /// what z carries of the gravity). Saved configurations without the field read `product`.
     #[arg(value_enum)]
     #[serde(default)]
     context_aggregate: ContextAggregate,
@@ -258,12 +258,13 @@ config! {
     #[arg(num_args = 0..=1, default_missing_value = "true")]
     context_next_obs: bool,
     /// Whether the context row carries the change of state `s' - s` in place of `s'`, each
-    /// dimension standardised by its mean and spread over the initial collection (fixed from
-    /// then on and saved with the model). Gravity or a mass shows in how the state changes
+    /// dimension standardised by its median and median absolute deviation over the initial
+    /// collection (fixed from then on and saved with the model) and clipped to ±5. Gravity or a mass shows in how the state changes
     /// from one step to the next, a few hundredths of the state's own scale: raw, the encoder
     /// would have to learn to subtract two inputs to that precision. Needs
-    /// `context_next_obs` and `initial_steps > 0`. Saved configurations without the field
-    /// read `false`.
+    /// `context_next_obs` and `initial_steps > 0`. Off: on lunar lander it lowered the return
+    /// and gained no context (csp-train's README, "The study"). Saved configurations without
+    /// the field read `false`.
     #[arg(num_args = 0..=1, default_missing_value = "true")]
     #[serde(default)]
     context_delta: bool,

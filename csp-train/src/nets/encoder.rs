@@ -77,12 +77,13 @@ struct InputNorm {
 }
 
 /// Standardised changes of state are clipped to `±DELTA_CLIP`. A crash's or a landing's
-/// change of velocity is about a hundred spreads of a free-flight step; unclipped, such rows
+/// change of velocity is many spreads of a free-flight step's; unclipped, such rows
 /// blew the KL term and the actor's penalty up within a few iterations on one of two lunar
 /// lander seeds tried, and that run's encoder never carried the gravity again.
 pub const DELTA_CLIP: f32 = 5.0;
 
-/// Parameter names of [`InputNorm`]: outside `encoder.`, so no optimizer sees them.
+/// Parameter names of the change-of-state standardisation (`shift`, `scale`): outside
+/// `encoder.`, so no optimizer sees them.
 pub const INPUT_NORM_PREFIX: &str = "encoder_input.";
 
 /// A change-of-state column whose spread over the initial collection is below this is left
@@ -90,8 +91,8 @@ pub const INPUT_NORM_PREFIX: &str = "encoder_input.";
 const MIN_DELTA_SPREAD: f64 = 1e-8;
 
 /// The median and the median absolute deviation (times 1.4826, the standard deviation of a
-/// normal sample) of `values`: a crash or a landing changes the velocity by a hundred times a
-/// free-fall step, and the standard deviation would follow those few impacts. Falls back to
+/// normal sample) of `values`: a crash or a landing changes the velocity by many times a
+/// free-flight step, and the standard deviation would follow those few impacts. Falls back to
 /// the standard deviation where most values are equal (a leg contact flag), and to 1 where
 /// all are.
 fn robust_centre_and_spread(mut values: Vec<f64>) -> (f64, f64) {
@@ -191,7 +192,7 @@ impl Encoder {
 
     /// Sets the change-of-state columns' shift and scale from `rows` (context rows,
     /// `layout.width()` values each; the trainer passes every transition of the initial
-    /// collection): the median and `1 / spread` ([`robust_centre_and_spread`]). A no-op
+    /// collection): the median and `1 / spread` (the median absolute deviation). A no-op
     /// without `layout.delta`.
     pub fn fit_delta_norm(&self, rows: &[f32]) -> Result<()> {
         let Some(norm) = &self.input_norm else {
