@@ -12,7 +12,7 @@
 //! * the shared types: [`config`] (the one configuration struct, its CPU and paper settings),
 //!   [`transition`] (what a context carries), [`task_space`] (task parameters as standardised
 //!   points);
-//! * [`support`]: atomic writes, digests, thread settings, the allocator;
+//! * [`support`]: atomic writes, digests, thread settings, the allocator, a median;
 //! * [`nets`]: the networks (encoder, symbolic and MLP actors, critics), their parameters and
 //!   Adam;
 //! * [`checkpoint`]: the run directory's model and state files;

@@ -15,6 +15,7 @@
 //!   the task (a linear function of its parameters; or, whatever the function, larger between
 //!   tasks than between context draws of one task) or is jitter.
 
+use crate::support::stats::median;
 use nalgebra::DMatrix;
 
 /// Between-task over within-task variance of z: `groups[task][draw][dim]`.
@@ -168,16 +169,6 @@ pub fn coefficient_variance_ratio(weights: &[Vec<Vec<f32>>], masks: &[Vec<bool>]
         })
         .collect();
     (!ratios.is_empty()).then(|| median(&mut ratios))
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let k = v.len();
-    if k % 2 == 1 {
-        v[k / 2]
-    } else {
-        0.5 * (v[k / 2 - 1] + v[k / 2])
-    }
 }
 
 /// Number of different masks among `masks` (one per task, every action dimension's paths).

@@ -16,6 +16,7 @@
 use crate::config::ContextAggregate;
 use crate::nets::nn::{Init, Mlp, softplus};
 use crate::nets::params::ParamStore;
+use crate::support::stats::median;
 use anyhow::{Result, bail};
 use candle_core::{Tensor, Var};
 use rand_chacha::ChaCha8Rng;
@@ -96,15 +97,6 @@ const MIN_DELTA_SPREAD: f64 = 1e-8;
 /// the standard deviation where most values are equal (a leg contact flag), and to 1 where
 /// all are.
 fn robust_centre_and_spread(mut values: Vec<f64>) -> (f64, f64) {
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let m = v.len() / 2;
-        if v.len() % 2 == 1 {
-            v[m]
-        } else {
-            0.5 * (v[m - 1] + v[m])
-        }
-    };
     let centre = median(&mut values);
     let n = values.len() as f64;
     let mut dev: Vec<f64> = values.iter().map(|v| (v - centre).abs()).collect();
