@@ -8,6 +8,7 @@ threads, and prints per family the medians and the median of the rounds' ratios 
 
     python3 tools/step_ab.py                                  # AVX2 gemm (A) against AVX-512 (B)
     python3 tools/step_ab.py --a "--no-default-features" --b "" --rounds 8 --steps 40
+    python3 tools/step_ab.py --a-bin /tmp/step-before --b "" # a saved build of an earlier commit (A)
 
 Each child times `--steps` gradient steps of every family's CSP case at the CPU setting
 (`CSP_BENCH_CASES`, default "CPU setting, CSP") and measures candle's matmul rate, the floor's;
@@ -56,11 +57,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--a", default="--no-default-features", help="cargo flags of build A")
     ap.add_argument("--b", default="", help="cargo flags of build B")
+    ap.add_argument("--a-bin", help="a step bench executable to take as A instead of building one "
+                    "(e.g. a copy of an earlier commit's target/release/deps/step-*)")
     ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--steps", type=int, default=40, help="timed steps per case and child")
     ap.add_argument("--cases", default="CPU setting, CSP")
     args = ap.parse_args()
-    bins = {"A": build(args.a), "B": build(args.b)}
+    bins = {"A": args.a_bin or build(args.a), "B": build(args.b)}
     times = collections.defaultdict(dict)  # (family, threads) -> {(round, build): (ms, floor)}
     rates = collections.defaultdict(list)
     for r in range(args.rounds):
@@ -72,7 +75,8 @@ def main():
                     times[(family, threads)][(r, name)] = v
         print(f"round {r + 1} of {args.rounds} done", file=sys.stderr)
 
-    print(f"A: `{args.a}`, B: `{args.b}`; {args.rounds} rounds of {args.steps} steps")
+    a_name = args.a_bin or args.a
+    print(f"A: `{a_name}`, B: `{args.b}`; {args.rounds} rounds of {args.steps} steps")
     for (threads, name), v in sorted(rates.items()):
         print(f"matmul rate, {threads} thread(s), {name}: {min(v):.0f}-{max(v):.0f} GFLOP/s")
     print()

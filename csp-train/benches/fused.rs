@@ -16,6 +16,13 @@
 //!   (`csp_train::nets::symbolic::mask`) at the same sizes: the gradients of `sum(w_masked * r)`
 //!   with respect to the selector's logits and the weights, through candle's operators and
 //!   through the fused operation (equal to the bit).
+//! * The actor loss's weight regularizers (`csp_train::nets::symbolic::regularizers`) on the
+//!   generated weights and scores at the same sizes: the gradients of `mean |w| + mean_T
+//!   sum relu(|s| - 6)`, through candle's operators and through the fused operations (equal
+//!   to the bit).
+//! * The relaxed masks' logistic noise (`csp_train::nets::noise`), one sample per weight, task
+//!   and mask sample: the C library's logarithm per draw against the vectorized one (equal to
+//!   the bit on these draws).
 //! * A bias through autograd (`csp_train::nets::fused::bias_add` against `broadcast_add`):
 //!   the gradients of `sum((h + b) * r)` for the encoder's first layer at the CPU setting
 //!   (10 tasks x 100 context rows, 128 wide) and a layer of PEARL's actor (10 x 128 states, 300
@@ -31,8 +38,10 @@ use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
 use csp_runtime::SymbolicArch;
 use csp_train::nets::fused::{bias_add, bias_add_relu, bias_relu, relu_grad};
+use csp_train::nets::noise::Noise;
 use csp_train::nets::symbolic::mask::relaxed_masked_weights;
 use csp_train::nets::symbolic::network::SymbolicNet;
+use csp_train::nets::symbolic::regularizers::{hinge_sum, mean_abs};
 use std::time::Instant;
 
 /// The allocator of the `csp-train` binary (`csp_train::support::allocator`).
@@ -121,6 +130,17 @@ fn main() -> Result<()> {
         (2, 16, 6),
         SymbolicArch::architecture_b(20),
     )?;
+    for (name, sizes, arch) in [
+        ("lunar lander", (2, 10, 2), SymbolicArch::architecture_a(8)),
+        (
+            "Half-Cheetah-vel",
+            (2, 16, 6),
+            SymbolicArch::architecture_b(20),
+        ),
+    ] {
+        regularizers(name, sizes, &arch)?;
+        logistic_noise(name, sizes, &arch)?;
+    }
     for relu in [false, true] {
         bias_gradient("encoder layer", 1000, 128, relu)?;
         bias_gradient("PEARL actor layer", 1280, 300, relu)?;
@@ -196,6 +216,75 @@ fn relaxed_masks(
         arch.n_weights()
     );
     compare("candle ops", &|| grads(false), "fused", &|| grads(true))
+}
+
+/// The gradients of `mean |w| + mean_T sum relu(|s| - 6)` with respect to `[tasks, actions,
+/// n_weights]` weights `w` and scores `s`, through candle's operators and the fused ones.
+fn regularizers(
+    name: &str,
+    (_, tasks, actions): (usize, usize, usize),
+    arch: &SymbolicArch,
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let per_task = (tasks, actions, arch.n_weights());
+    let w = Var::from_tensor(&Tensor::randn(0f32, 0.5, per_task, &dev)?)?;
+    let s = Var::from_tensor(&Tensor::randn(0f32, 4.0, per_task, &dev)?)?;
+    let grads = |fused: bool| -> Result<Tensor> {
+        let loss = (mean_abs(w.as_tensor(), fused)? + hinge_sum(s.as_tensor(), 6.0, fused)?)?;
+        let g = loss.backward()?;
+        let get = |v: &Var| g.get(v.as_tensor()).expect("a gradient").clone();
+        Ok(Tensor::stack(&[get(&w), get(&s)], 0)?)
+    };
+    let diff = (grads(false)? - grads(true)?)?.abs()?.max_all()?;
+    assert_eq!(
+        diff.to_scalar::<f32>()?,
+        0.0,
+        "the fused regularizers differ from candle's"
+    );
+    println!(
+        "weight regularizers, {name}: 2 x {tasks} x {actions} x {} values, forward + backward, f32 (equal to the bit)",
+        arch.n_weights()
+    );
+    compare("candle ops", &|| grads(false), "fused", &|| grads(true))
+}
+
+/// One logistic sample per weight, task and mask sample, with the C library's logarithm per
+/// draw (`ln(u / (1 - u))`, as the noise was drawn before) and with [`Noise::logistic`].
+fn logistic_noise(
+    name: &str,
+    (samples, tasks, actions): (usize, usize, usize),
+    arch: &SymbolicArch,
+) -> Result<()> {
+    use rand::{RngCore, SeedableRng};
+    let dev = Device::Cpu;
+    let shape = [samples, tasks, actions, arch.n_weights()];
+    let n: usize = shape.iter().product();
+    let rng = std::cell::RefCell::new(rand_chacha::ChaCha8Rng::seed_from_u64(0));
+    let libc = || -> Result<Tensor> {
+        let mut rng = rng.borrow_mut();
+        let v: Vec<f32> = (0..n)
+            .map(|_| {
+                let u = (rng.next_u32() as f64 + 0.5) / 4_294_967_296.0;
+                (u / (1.0 - u)).ln() as f32
+            })
+            .collect();
+        Ok(Tensor::from_vec(v, &shape, &dev)?)
+    };
+    let vectorized = || -> Result<Tensor> {
+        let mut rng = rng.borrow_mut();
+        Noise {
+            rng: &mut rng,
+            device: &dev,
+        }
+        .logistic(&shape)
+    };
+    *rng.borrow_mut() = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let a = libc()?;
+    *rng.borrow_mut() = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let b = vectorized()?;
+    let differ = (a.ne(&b)?.to_dtype(DType::F32)?.sum_all()?).to_scalar::<f32>()?;
+    println!("logistic noise, {name}: {n} draws ({differ} of them differ from the C library's)");
+    compare("C library ln", &libc, "vectorized", &vectorized)
 }
 
 /// The weight gradient of `sum(f * r) + penalty` of `samples_tasks x actions` networks on

@@ -21,6 +21,7 @@ use crate::nets::symbolic::mask::relaxed_masked_weights;
 use crate::nets::symbolic::network::SymbolicNet;
 use crate::nets::symbolic::ops::clamp;
 use crate::nets::symbolic::params::{ActionParams, PathParams, SymbolicParams};
+use crate::nets::symbolic::regularizers::{hinge_sum, mean_abs};
 use anyhow::{Result, bail};
 use candle_core::{DType, Tensor};
 use csp_runtime::SymbolicArch;
@@ -377,12 +378,12 @@ impl SymbolicActor {
                 .mean_all()?)
                 / a as f64)?;
             let expected_l0 = (sum_p.mean_all()? / total_w)?;
-            let l1 = pp.weights.abs()?.mean_all()?;
+            let fused = self.net.is_fused();
+            let l1 = mean_abs(&pp.weights, fused)?;
             let mut total = ((&penalty * reg.penalty)? + (&select * reg.select)?)?;
             total = (total + (l1 * reg.weight_l1)?)?;
             if let Some(scores) = &pp.scores {
-                let c = reg.score_bound;
-                let hinge = (scores.abs()? - c)?.relu()?.sum((1, 2))?.mean_all()?;
+                let hinge = hinge_sum(scores, reg.score_bound, fused)?;
                 total = (total + (hinge * reg.score_hinge)?)?;
             }
             Some(Regularizers {

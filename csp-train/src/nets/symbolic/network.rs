@@ -144,8 +144,9 @@ impl SymbolicNet {
         self
     }
 
-    /// Whether fused CPU operations may be used (the network's, and the actor's relaxed masks,
-    /// [`super::mask`]); false after [`Self::autograd_only`].
+    /// Whether fused CPU operations may be used (the network's, the actor's relaxed masks,
+    /// [`super::mask`], and weight regularizers, [`super::regularizers`]); false after
+    /// [`Self::autograd_only`].
     pub fn is_fused(&self) -> bool {
         self.fused
     }
