@@ -205,16 +205,23 @@ fn relaxed_masks(
         let get = |v: &Var| g.get(v.as_tensor()).expect("a gradient").clone();
         Ok(Tensor::stack(&[get(&logits), get(&w)], 0)?)
     };
+    let what = format!(
+        "relaxed masks, {name}: {samples} x {tasks} x {actions} x {} weights",
+        arch.n_weights()
+    );
+    compare_bit_equal(&what, &grads)
+}
+
+/// Checks that `grads(true)` (fused) equals `grads(false)` (candle's operators) to the bit,
+/// then times the two.
+fn compare_bit_equal(what: &str, grads: &dyn Fn(bool) -> Result<Tensor>) -> Result<()> {
     let diff = (grads(false)? - grads(true)?)?.abs()?.max_all()?;
     assert_eq!(
         diff.to_scalar::<f32>()?,
         0.0,
-        "the fused masks differ from candle's"
+        "{what}: fused differs from candle's"
     );
-    println!(
-        "relaxed masks, {name}: {samples} x {tasks} x {actions} x {} weights, forward + backward, f32 (equal to the bit)",
-        arch.n_weights()
-    );
+    println!("{what}, forward + backward, f32 (equal to the bit)");
     compare("candle ops", &|| grads(false), "fused", &|| grads(true))
 }
 
@@ -235,17 +242,11 @@ fn regularizers(
         let get = |v: &Var| g.get(v.as_tensor()).expect("a gradient").clone();
         Ok(Tensor::stack(&[get(&w), get(&s)], 0)?)
     };
-    let diff = (grads(false)? - grads(true)?)?.abs()?.max_all()?;
-    assert_eq!(
-        diff.to_scalar::<f32>()?,
-        0.0,
-        "the fused regularizers differ from candle's"
-    );
-    println!(
-        "weight regularizers, {name}: 2 x {tasks} x {actions} x {} values, forward + backward, f32 (equal to the bit)",
+    let what = format!(
+        "weight regularizers, {name}: 2 x {tasks} x {actions} x {} values",
         arch.n_weights()
     );
-    compare("candle ops", &|| grads(false), "fused", &|| grads(true))
+    compare_bit_equal(&what, &grads)
 }
 
 /// One logistic sample per weight, task and mask sample, with the C library's logarithm per

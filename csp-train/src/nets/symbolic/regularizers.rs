@@ -217,18 +217,15 @@ mod tests {
 
     #[test]
     fn the_hinge_is_zero_inside_its_bound() {
-        let x = Tensor::new(&[[[0.5f32, -2.0]], [[1.0, 0.0]]], &Device::Cpu).unwrap();
-        let h = hinge_sum(&x, 2.0, true)
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        assert_eq!(h, 0.0);
+        let hinge = |v: [f32; 4]| {
+            let x = Tensor::from_slice(&v, (2, 1, 2), &Device::Cpu).unwrap();
+            hinge_sum(&x, 2.0, true)
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        assert_eq!(hinge([0.5, -2.0, 1.0, 0.0]), 0.0);
         // One element 1.5 past the bound in one of two tasks: 1.5 / 2.
-        let x = Tensor::new(&[[[3.5f32, -2.0]], [[1.0, 0.0]]], &Device::Cpu).unwrap();
-        let h = hinge_sum(&x, 2.0, true)
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        assert_eq!(h, 0.75);
+        assert_eq!(hinge([3.5, -2.0, 1.0, 0.0]), 0.75);
     }
 }
