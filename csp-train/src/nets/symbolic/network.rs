@@ -22,7 +22,7 @@
 //! runtime's layout.
 //!
 //! That is the *autograd path*, which runs on any device. On the CPU the same pass runs as one
-//! fused operation with a hand-written backward ([`super::kernel`]), 1.5-2x cheaper on the
+//! fused operation with a hand-written backward ([`super::kernel`]), 4.4x cheaper on the
 //! CPU setting's sizes (`cargo bench -p csp-train --bench fused`);
 //! [`SymbolicNet::autograd_only`] keeps the autograd path (for comparisons and tests).
 
