@@ -13,16 +13,22 @@ use rand_distr::StandardNormal;
 /// `2^-32`: one 32-bit draw's step on the unit interval.
 const UNIT: f64 = 1.0 / 4_294_967_296.0;
 
-/// A uniform sample in the open interval (0, 1), never exactly 0 or 1.
-pub fn open_unit(rng: &mut impl RngCore) -> f64 {
-    (rng.next_u32() as f64 + 0.5) * UNIT
+/// The point `(k + 1/2) / 2^32` of the open interval (0, 1) for one 32-bit draw `k`.
+#[inline(always)]
+fn unit_of(k: u32) -> f64 {
+    (k as f64 + 0.5) * UNIT
 }
 
-/// Standard logistic noise `log(u) - log(1 - u)` for one 32-bit draw `k`, with `u = (k +
-/// 1/2) / 2^32` ([`open_unit`]'s), as one logarithm of `u / (1 - u)`.
+/// A uniform sample in the open interval (0, 1), never exactly 0 or 1.
+pub fn open_unit(rng: &mut impl RngCore) -> f64 {
+    unit_of(rng.next_u32())
+}
+
+/// Standard logistic noise `log(u) - log(1 - u)` for one 32-bit draw `k`, `u = unit_of(k)`,
+/// as one logarithm of `u / (1 - u)`.
 #[inline(always)]
 fn logistic_of(k: u32) -> f64 {
-    let u = (k as f64 + 0.5) * UNIT;
+    let u = unit_of(k);
     ln_normal(u / (1.0 - u))
 }
 
@@ -178,7 +184,7 @@ mod tests {
         fill_logistic(&draws, &mut fast);
         let mut differ = 0;
         for (&k, &got) in draws.iter().zip(&fast) {
-            let u = (k as f64 + 0.5) * UNIT;
+            let u = unit_of(k);
             let x = u / (1.0 - u);
             let (mine, libc) = (ln_normal(x), x.ln());
             let ulp = f64::EPSILON * libc.abs().max(f64::MIN_POSITIVE);
